@@ -1,0 +1,2 @@
+//! The `mdh` command line (placeholder: arrives with its issue).
+fn main() {}

@@ -1,0 +1,227 @@
+//! The generative POMDP interface and its optional capabilities.
+//!
+//! A problem implements [`Pomdp`] (the generative model `step(s, a, rng) -> (s', o, r)`, split into
+//! its transition, observation and reward parts so that filters can call the part they need), then
+//! whichever capabilities its updaters need: [`ObservationModel`] for particle filters,
+//! [`GaussianModel`] for Kalman-type filters.
+
+use nalgebra::{SMatrix, SVector};
+use rand::{Rng, RngExt};
+
+/// The action space of a problem.
+#[derive(Debug, Clone, Copy)]
+pub enum Actions<'a, A> {
+    /// A finite, state-independent set of actions.
+    Finite(&'a [A]),
+    /// A continuous (or very large) space: draw actions with [`Pomdp::sample_action`].
+    Continuous,
+}
+
+impl<A> Actions<'_, A> {
+    /// The finite action slice, if the space is finite.
+    pub fn as_slice(&self) -> Option<&[A]> {
+        match self {
+            Actions::Finite(a) => Some(a),
+            Actions::Continuous => None,
+        }
+    }
+}
+
+/// One draw of the generative model: next state, observation and reward.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Transition<S, O> {
+    /// The next state `s'`.
+    pub next_state: S,
+    /// The observation `o ~ Z(. | a, s')`.
+    pub observation: O,
+    /// The reward `R(s, a, s', o)`.
+    pub reward: f64,
+}
+
+/// A generative POMDP (the paper's Algorithm 1; POMDPs.jl's `gen`).
+///
+/// The three parts [`transition`](Self::transition), [`observation`](Self::observation) and
+/// [`reward`](Self::reward) are separate so that a particle filter can propagate particles without
+/// drawing observations; [`step`](Self::step) composes them.
+pub trait Pomdp {
+    /// Underlying state `s` (include the step count when the problem has a horizon).
+    type State: Clone + std::fmt::Debug;
+    /// Action `a`.
+    type Action: Clone + PartialEq + std::fmt::Debug;
+    /// Observation `o`.
+    type Observation: Clone + std::fmt::Debug;
+
+    /// Discount factor `gamma` in `(0, 1]`.
+    fn discount(&self) -> f64;
+
+    /// Whether `s` is terminal (no further reward).
+    fn is_terminal(&self, s: &Self::State) -> bool;
+
+    /// Draws an initial state `s0 ~ b0`.
+    fn initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> Self::State;
+
+    /// The action space.
+    fn actions(&self) -> Actions<'_, Self::Action>;
+
+    /// Draws an action (uniformly from a finite set by default). Problems with
+    /// [`Actions::Continuous`] must override this.
+    fn sample_action<R: Rng + ?Sized>(&self, _s: &Self::State, rng: &mut R) -> Self::Action {
+        match self.actions() {
+            Actions::Finite(a) => a[rng.random_range(0..a.len())].clone(),
+            Actions::Continuous => unimplemented!(
+                "a problem with a continuous action space must implement Pomdp::sample_action"
+            ),
+        }
+    }
+
+    /// Draws `s' ~ T(. | s, a)`.
+    fn transition<R: Rng + ?Sized>(
+        &self,
+        s: &Self::State,
+        a: &Self::Action,
+        rng: &mut R,
+    ) -> Self::State;
+
+    /// Draws `o ~ Z(. | s, a, s')`.
+    fn observation<R: Rng + ?Sized>(
+        &self,
+        s: &Self::State,
+        a: &Self::Action,
+        next_state: &Self::State,
+        rng: &mut R,
+    ) -> Self::Observation;
+
+    /// The reward `R(s, a, s', o)`.
+    fn reward(
+        &self,
+        s: &Self::State,
+        a: &Self::Action,
+        next_state: &Self::State,
+        o: &Self::Observation,
+    ) -> f64;
+
+    /// The reward a belief is credited with for one of its particles or sigma points, used for the
+    /// base term `E_{s ~ b}[R(s, a)]` of the belief reward. The default is the sampled reward
+    /// itself; a problem may override it with the exact conditional expectation `E[R | s, a]`
+    /// (e.g. averaging over a detection probability) to reduce the variance of the estimate.
+    fn belief_reward(
+        &self,
+        s: &Self::State,
+        a: &Self::Action,
+        next_state: &Self::State,
+        o: &Self::Observation,
+    ) -> f64 {
+        self.reward(s, a, next_state, o)
+    }
+
+    /// The generative model `G(P, s, a) -> (s', o, r)` (the paper's Algorithm 1).
+    fn step<R: Rng + ?Sized>(
+        &self,
+        s: &Self::State,
+        a: &Self::Action,
+        rng: &mut R,
+    ) -> Transition<Self::State, Self::Observation> {
+        let next_state = self.transition(s, a, rng);
+        let observation = self.observation(s, a, &next_state, rng);
+        let reward = self.reward(s, a, &next_state, &observation);
+        Transition {
+            next_state,
+            observation,
+            reward,
+        }
+    }
+}
+
+/// Observation log-likelihood `ln p(o | s, a, s')`: the capability particle filters need.
+pub trait ObservationModel: Pomdp {
+    /// `ln p(o | s, a, s')`. May be `-inf` for impossible observations; must not be NaN.
+    fn observation_log_likelihood(
+        &self,
+        s: &Self::State,
+        a: &Self::Action,
+        next_state: &Self::State,
+        o: &Self::Observation,
+    ) -> f64;
+}
+
+/// The Gaussian (Kalman-type) view of a POMDP: a filtered part `x in R^N` of the state with
+/// additive-noise dynamics `x' = f(x, a) + w`, `w ~ N(0, Q)`, and an observation made of zero or
+/// more measurement blocks `z_k = h_k(x') + v_k`, `v_k ~ N(0, R_k)`, each of dimension `M` and
+/// mutually independent (so a filter may process them one after another).
+///
+/// The rest of the state (e.g. the step count, objects the belief does not track) is *known*: the
+/// filter keeps a context state and lets the problem carry it forward in
+/// [`mean_transition`](Self::mean_transition).
+pub trait GaussianModel<const N: usize, const M: usize>: Pomdp {
+    /// Initial mean and covariance of the filtered part.
+    fn initial_gaussian(&self) -> (SVector<f64, N>, SMatrix<f64, N, N>);
+
+    /// A context state carrying the known part of the initial state (its filtered part is ignored).
+    fn initial_context(&self) -> Self::State;
+
+    /// The filtered part of a state.
+    fn state_vector(&self, s: &Self::State) -> SVector<f64, N>;
+
+    /// A state made of the known part of `context` and the filtered part `x`.
+    fn with_state_vector(&self, context: &Self::State, x: &SVector<f64, N>) -> Self::State;
+
+    /// The noise-free transition `f(s, a)`: the filtered part's mean dynamics, and the known part
+    /// carried forward (e.g. `t + 1`).
+    fn mean_transition(&self, s: &Self::State, a: &Self::Action) -> Self::State;
+
+    /// Process noise covariance `Q` for a step from `s` with action `a`.
+    fn process_noise(&self, s: &Self::State, a: &Self::Action) -> SMatrix<f64, N, N>;
+
+    /// Number of measurement blocks of the filtered part that `o` holds (0 when nothing was measured).
+    fn measurement_count(&self, a: &Self::Action, o: &Self::Observation) -> usize;
+
+    /// The value `z_k` of measurement block `k < measurement_count`.
+    fn measurement(&self, a: &Self::Action, o: &Self::Observation, k: usize) -> SVector<f64, M>;
+
+    /// The predicted measurement `h_k(s')` of block `k` for the (full) state `s'`.
+    fn measurement_function(
+        &self,
+        next_state: &Self::State,
+        a: &Self::Action,
+        o: &Self::Observation,
+        k: usize,
+    ) -> SVector<f64, M>;
+
+    /// Measurement noise covariance `R_k` of block `k`.
+    fn measurement_noise(
+        &self,
+        a: &Self::Action,
+        o: &Self::Observation,
+        k: usize,
+    ) -> SMatrix<f64, M, M>;
+
+    /// Residual `z - z_hat` (override to wrap angles to `(-pi, pi]`).
+    fn measurement_residual(
+        &self,
+        z: &SVector<f64, M>,
+        z_hat: &SVector<f64, M>,
+    ) -> SVector<f64, M> {
+        z - z_hat
+    }
+
+    /// Residual `x - x_hat` of the filtered part (override for angle states).
+    fn state_residual(&self, x: &SVector<f64, N>, x_hat: &SVector<f64, N>) -> SVector<f64, N> {
+        x - x_hat
+    }
+
+    /// Weighted mean of measurement sigma points (override for angles, e.g. a circular mean).
+    fn measurement_mean(&self, points: &[SVector<f64, M>], weights: &[f64]) -> SVector<f64, M> {
+        points
+            .iter()
+            .zip(weights)
+            .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
+    }
+
+    /// Weighted mean of state sigma points (override for angle states).
+    fn state_mean(&self, points: &[SVector<f64, N>], weights: &[f64]) -> SVector<f64, N> {
+        points
+            .iter()
+            .zip(weights)
+            .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
+    }
+}
