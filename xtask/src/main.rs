@@ -1,2 +1,27 @@
-//! `cargo xtask`: long jobs (experiments, validation) kept out of the test suite.
-fn main() {}
+//! `cargo xtask`: long jobs kept out of the test suite.
+//!
+//! * `cargo xtask validate vdptag [...]`: planner validation against published VDPTag2 numbers
+//!   (module [`validate`]).
+//! * `cargo xtask experiment paper|vdptrack|sda [--quick]`: the paper's experiments (module
+//!   [`experiment`]).
+
+mod experiment;
+mod validate;
+
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("validate") => validate::main(&args[1..]),
+        Some("experiment") => experiment::main(&args[1..]),
+        _ => Err("usage: cargo xtask <validate|experiment> ...".to_string()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

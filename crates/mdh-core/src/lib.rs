@@ -23,6 +23,7 @@ mod error;
 mod mdp;
 mod pomdp;
 pub mod rng;
+mod rollout;
 mod updater;
 
 pub use bmdp::{JointBelief, MdhBmdp, MdhUpdateInfo};
@@ -30,7 +31,10 @@ pub use error::{Error, Result};
 pub use mdh_reward::{
     Decision, DecisionRule, HypothesisReward, HypothesisRewardKind, entropy, negative_entropy,
 };
-pub use mdp::{ActionStats, Mdp, PlanInfo, Planner};
+pub use mdp::{
+    ActionStats, ConstantValue, Mdp, PlanInfo, Planner, RandomMdpRollout, ValueEstimate,
+};
 pub use pomdp::{Actions, GaussianModel, ObservationModel, Pomdp, Transition};
 pub use rng::{SimRng, derive_seed, rng_from_seed};
+pub use rollout::{FixedPolicy, RandomPolicy, RolloutPolicy, StateRollout, rollout};
 pub use updater::{ActionOf, ObservationOf, Recovery, StateOf, Update, Updater};

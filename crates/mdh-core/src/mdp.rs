@@ -108,3 +108,61 @@ pub trait Planner {
         rng: &mut R,
     ) -> Result<(Self::Action, PlanInfo<Self::Action>)>;
 }
+
+/// A leaf value estimate for tree search (MCTS.jl's `estimate_value`): the value of `s` with
+/// `depth` steps left to plan.
+pub trait ValueEstimate<M: Mdp + ?Sized> {
+    /// Estimates the discounted value of `s` over the remaining `depth` steps.
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        mdp: &M,
+        s: &M::State,
+        depth: usize,
+        rng: &mut R,
+    ) -> Result<f64>;
+}
+
+/// A constant leaf value.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ConstantValue(pub f64);
+
+impl<M: Mdp + ?Sized> ValueEstimate<M> for ConstantValue {
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        _: &M,
+        _: &M::State,
+        _: usize,
+        _: &mut R,
+    ) -> Result<f64> {
+        Ok(self.0)
+    }
+}
+
+/// Rollout with uniformly random actions in the MDP itself, to the remaining depth.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RandomMdpRollout;
+
+impl<M: Mdp + ?Sized> ValueEstimate<M> for RandomMdpRollout {
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        mdp: &M,
+        s: &M::State,
+        depth: usize,
+        rng: &mut R,
+    ) -> Result<f64> {
+        let gamma = mdp.discount();
+        let mut s = s.clone();
+        let (mut value, mut discount) = (0.0, 1.0);
+        for _ in 0..depth {
+            if mdp.is_terminal(&s) {
+                break;
+            }
+            let a = mdp.sample_action(&s, rng);
+            let (sp, r) = mdp.step(&s, &a, rng)?;
+            value += discount * r;
+            discount *= gamma;
+            s = sp;
+        }
+        Ok(value)
+    }
+}
