@@ -1,0 +1,311 @@
+//! The VDPTrack POMDP: Van der Pol dynamics integrated with RK4, the 8-beam range sensor and the
+//! detection reward.
+
+use crate::params::{NoiseRule, VdpTrackParams, validate_mu};
+use mdh_core::{Actions, Error, ObservationModel, Pomdp};
+use nalgebra::Vector2;
+use rand::{Rng, RngExt};
+use rand_distr::StandardNormal;
+
+/// Number of tracked objects.
+pub const OBJECTS: usize = 3;
+/// Number of range beams (45-degree sectors).
+pub const BEAMS: usize = 8;
+
+/// The action set: object indices 0, 1, 2 (the paper's actions 1, 2, 3).
+static ACTIONS: [usize; OBJECTS] = [0, 1, 2];
+
+/// `ln sqrt(2 pi)`.
+const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// A VDPTrack state: the three objects' positions and the decision step `t`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VdpState {
+    /// Position of object `k` (index 0..3; the paper's object `k + 1`).
+    pub pos: [Vector2<f64>; OBJECTS],
+    /// Decision step, 0 at the start; terminal at `t >= horizon`.
+    pub t: usize,
+}
+
+impl VdpState {
+    /// A state from positions and a step.
+    pub fn new(pos: [Vector2<f64>; OBJECTS], t: usize) -> Self {
+        Self { pos, t }
+    }
+}
+
+/// One observation: the 8 range readings and whether the selected object was detected.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VdpObservation {
+    /// Range read by each beam; beam `k` (0-based) covers bearings `(45k, 45(k+1)]` degrees.
+    pub ranges: [f64; BEAMS],
+    /// Whether the accurate beam detected the selected object.
+    pub detected: bool,
+}
+
+/// The Van der Pol vector field `(mu (x - x^3/3 - y), x / mu)`.
+#[inline]
+pub fn vdp_derivative(mu: f64, p: &Vector2<f64>) -> Vector2<f64> {
+    let (x, y) = (p.x, p.y);
+    Vector2::new(mu * (x - x * x * x / 3.0 - y), x / mu)
+}
+
+/// One classic fourth-order Runge-Kutta step of length `dt` of the Van der Pol field.
+#[inline]
+pub fn rk4_step(mu: f64, p: &Vector2<f64>, dt: f64) -> Vector2<f64> {
+    let k1 = vdp_derivative(mu, p);
+    let k2 = vdp_derivative(mu, &(p + k1 * (0.5 * dt)));
+    let k3 = vdp_derivative(mu, &(p + k2 * (0.5 * dt)));
+    let k4 = vdp_derivative(mu, &(p + k3 * dt));
+    p + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
+}
+
+/// The beam (0-based) whose sector `(45k, 45(k+1)]` degrees holds the bearing of `p` seen from the
+/// origin: the paper's beam `k + 1` with sector `(45(k-1), 45k]`. Decided by exact comparisons of
+/// the coordinates (no `atan2` rounding at sector edges); bearing 0 (and the origin itself) is in
+/// the last sector `(315, 360]`.
+#[inline]
+pub fn active_beam(p: &Vector2<f64>) -> usize {
+    let (x, y) = (p.x, p.y);
+    if y > 0.0 {
+        // Bearing in (0, 180): (0, 45] -> 0, (45, 90] -> 1, (90, 135] -> 2, (135, 180) -> 3.
+        if x > 0.0 {
+            if y <= x { 0 } else { 1 }
+        } else if x == 0.0 {
+            1
+        } else if y >= -x {
+            2
+        } else {
+            3
+        }
+    } else if y == 0.0 {
+        // Bearing 0 (or the origin) -> sector 7; bearing 180 -> sector 3.
+        if x < 0.0 { 3 } else { 7 }
+    } else {
+        // Bearing in (180, 360).
+        if x < 0.0 {
+            if y >= x { 4 } else { 5 }
+        } else if x == 0.0 {
+            5
+        } else if -y >= x {
+            6
+        } else {
+            7
+        }
+    }
+}
+
+/// The VDPTrack POMDP (one dynamics hypothesis: one value of `mu`).
+///
+/// * State [`VdpState`]; action `usize` in `0..3`, the object the accurate beam points at (the
+///   paper's `a` in `{1, 2, 3}` is the index + 1); observation [`VdpObservation`].
+/// * Transition: each object moves `substeps` RK4 steps of `dt`; Gaussian noise of
+///   `process_noise_std` per coordinate is added per [`NoiseRule`]; `t` increases by 1.
+/// * Observation: with `d = |p'_a|`, `detected ~ Bernoulli(p_detect[a])`, the active beam of `p'_a`
+///   reads `N(d, accurate^2)` if detected else `N(d, coarse^2)`; the other 7 read `N(d, coarse^2)`.
+/// * Reward `detected * |p_a|` (range of the selected object before the move), 0 from a terminal
+///   state. [`Pomdp::belief_reward`] is the exact conditional mean `p_detect[a] * |p_a|`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VdpTrack {
+    params: VdpTrackParams,
+    /// `ln p_detect[k]` and `ln(1 - p_detect[k])`.
+    ln_detect: [[f64; 2]; OBJECTS],
+    /// `-ln(sigma) - ln sqrt(2 pi)` for the accurate and the coarse beam.
+    ln_norm: [f64; 2],
+    /// `1 / sigma^2` for the accurate and the coarse beam.
+    inv_var: [f64; 2],
+}
+
+impl VdpTrack {
+    /// Builds the problem after [`VdpTrackParams::validate`].
+    pub fn new(params: VdpTrackParams) -> Result<Self, Error> {
+        params.validate()?;
+        let ln_detect = params.p_detect.map(|p| [p.ln(), (1.0 - p).ln()]);
+        let stds = [params.accurate_beam_std, params.coarse_beam_std];
+        Ok(Self {
+            ln_detect,
+            ln_norm: stds.map(|s| -s.ln() - LN_SQRT_2PI),
+            inv_var: stds.map(|s| 1.0 / (s * s)),
+            params,
+        })
+    }
+
+    /// One model per hypothesis on object 3's mu (e.g. [`crate::PAPER_OOI_MUS`]); objects 1 and 2
+    /// keep `params.mu[0]` and `params.mu[1]` under every hypothesis. `params.mu[2]` is ignored.
+    pub fn hypotheses(params: &VdpTrackParams, ooi_mus: &[f64]) -> Result<Vec<VdpTrack>, Error> {
+        if ooi_mus.is_empty() {
+            return Err(Error::invalid(
+                "ooi_mus",
+                "[]",
+                "at least one hypothesis is needed",
+            ));
+        }
+        ooi_mus
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| {
+                validate_mu(&format!("ooi_mus[{i}]"), m)?;
+                let mut p = params.clone();
+                p.mu[2] = m;
+                Self::new(p)
+            })
+            .collect()
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &VdpTrackParams {
+        &self.params
+    }
+
+    /// Checks that `a` is an object index (for actions that come from user input).
+    pub fn check_action(&self, a: usize) -> Result<(), Error> {
+        if a < OBJECTS {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                "action",
+                a,
+                "must be an object index 0, 1 or 2 (the paper's 1, 2, 3)",
+            ))
+        }
+    }
+
+    /// The noise-free move of one decision step (all substeps, no noise; `t` increases).
+    pub fn mean_step(&self, s: &VdpState) -> VdpState {
+        let mut pos = s.pos;
+        for (k, p) in pos.iter_mut().enumerate() {
+            for _ in 0..self.params.substeps {
+                *p = rk4_step(self.params.mu[k], p, self.params.dt);
+            }
+        }
+        VdpState { pos, t: s.t + 1 }
+    }
+
+    /// `sigma * N(0, 1)` on both coordinates.
+    #[inline]
+    fn noise<R: Rng + ?Sized>(&self, rng: &mut R) -> Vector2<f64> {
+        let s = self.params.process_noise_std;
+        let x: f64 = rng.sample(StandardNormal);
+        let y: f64 = rng.sample(StandardNormal);
+        Vector2::new(s * x, s * y)
+    }
+
+    /// The exact expected reward `p_detect[a] * |p_a|` (0 from a terminal state).
+    pub fn expected_reward(&self, s: &VdpState, a: usize) -> f64 {
+        if self.is_terminal(s) {
+            0.0
+        } else {
+            self.params.p_detect[a] * s.pos[a].norm()
+        }
+    }
+}
+
+impl Pomdp for VdpTrack {
+    type State = VdpState;
+    type Action = usize;
+    type Observation = VdpObservation;
+
+    fn discount(&self) -> f64 {
+        self.params.discount
+    }
+
+    fn is_terminal(&self, s: &VdpState) -> bool {
+        s.t >= self.params.horizon
+    }
+
+    fn initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> VdpState {
+        let [lo, hi] = self.params.initial_box;
+        let pos = std::array::from_fn(|_| {
+            let x = rng.random_range(lo..hi);
+            let y = rng.random_range(lo..hi);
+            Vector2::new(x, y)
+        });
+        VdpState { pos, t: 0 }
+    }
+
+    fn actions(&self) -> Actions<'_, usize> {
+        Actions::Finite(&ACTIONS)
+    }
+
+    fn transition<R: Rng + ?Sized>(&self, s: &VdpState, _a: &usize, rng: &mut R) -> VdpState {
+        let per_substep = self.params.noise_rule == NoiseRule::PerSubstep;
+        let mut pos = s.pos;
+        for (k, p) in pos.iter_mut().enumerate() {
+            let mu = self.params.mu[k];
+            for _ in 0..self.params.substeps {
+                *p = rk4_step(mu, p, self.params.dt);
+                if per_substep {
+                    *p += self.noise(rng);
+                }
+            }
+            if !per_substep {
+                *p += self.noise(rng);
+            }
+        }
+        VdpState { pos, t: s.t + 1 }
+    }
+
+    fn observation<R: Rng + ?Sized>(
+        &self,
+        _s: &VdpState,
+        a: &usize,
+        next_state: &VdpState,
+        rng: &mut R,
+    ) -> VdpObservation {
+        let p = &next_state.pos[*a];
+        let d = p.norm();
+        let detected = rng.random::<f64>() < self.params.p_detect[*a];
+        let active = active_beam(p);
+        let ranges = std::array::from_fn(|k| {
+            let sigma = if detected && k == active {
+                self.params.accurate_beam_std
+            } else {
+                self.params.coarse_beam_std
+            };
+            let z: f64 = rng.sample(StandardNormal);
+            d + sigma * z
+        });
+        VdpObservation { ranges, detected }
+    }
+
+    fn reward(&self, s: &VdpState, a: &usize, _next: &VdpState, o: &VdpObservation) -> f64 {
+        if o.detected && !self.is_terminal(s) {
+            s.pos[*a].norm()
+        } else {
+            0.0
+        }
+    }
+
+    fn belief_reward(&self, s: &VdpState, a: &usize, _next: &VdpState, _o: &VdpObservation) -> f64 {
+        self.expected_reward(s, *a)
+    }
+}
+
+impl ObservationModel for VdpTrack {
+    /// `ln P(detected | a) + sum_k ln N(ranges[k]; |p'_a|, sigma_k^2)`; `-inf` when a reading is
+    /// not finite (never NaN).
+    fn observation_log_likelihood(
+        &self,
+        _s: &VdpState,
+        a: &usize,
+        next_state: &VdpState,
+        o: &VdpObservation,
+    ) -> f64 {
+        let p = &next_state.pos[*a];
+        let d = p.norm();
+        if !d.is_finite() {
+            return f64::NEG_INFINITY;
+        }
+        let active = if o.detected { active_beam(p) } else { BEAMS };
+        let mut ll = self.ln_detect[*a][usize::from(!o.detected)];
+        for (k, &r) in o.ranges.iter().enumerate() {
+            if !r.is_finite() {
+                return f64::NEG_INFINITY;
+            }
+            let j = usize::from(k != active);
+            let e = r - d;
+            ll += self.ln_norm[j] - 0.5 * e * e * self.inv_var[j];
+        }
+        ll
+    }
+}
