@@ -1,0 +1,79 @@
+//! Oracle-greedy reference base reward for the VDPTrack presets and the variants the issue's
+//! discrepancy note discusses. Run in release:
+//!
+//! ```sh
+//! cargo run --release -p vdptrack --example oracle -- [episodes]
+//! ```
+//!
+//! Seeds are `0..episodes` (default 200); prints mean, standard deviation, SEM and the SEM a
+//! 50-run experiment would have.
+
+use vdptrack::{NoiseRule, VdpTrack, VdpTrackParams, oracle_greedy_return};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let episodes: u64 = match std::env::args().nth(1) {
+        Some(a) => a
+            .parse()
+            .map_err(|e| format!("episodes must be a positive integer, got {a:?}: {e}"))?,
+        None => 200,
+    };
+    if episodes < 2 {
+        return Err("episodes must be at least 2".into());
+    }
+    let table1 = VdpTrackParams::table1();
+    let box05 = VdpTrackParams::box05();
+    let variants: Vec<(&str, VdpTrackParams)> = vec![
+        ("table1: box [-4,4], dt 0.1 x 5 (step 0.5)", table1.clone()),
+        ("box05: box [-0.5,0), dt 0.05 x 2 (step 0.1)", box05.clone()),
+        (
+            "box [-0.5,0), dt 0.1 x 10 (step 1.0)",
+            VdpTrackParams {
+                dt: 0.1,
+                substeps: 10,
+                ..box05.clone()
+            },
+        ),
+        (
+            "box [-4,4], dt 0.05 x 2 (step 0.1)",
+            VdpTrackParams {
+                dt: 0.05,
+                substeps: 2,
+                ..table1.clone()
+            },
+        ),
+        (
+            "table1 with noise per RK4 substep",
+            VdpTrackParams {
+                noise_rule: NoiseRule::PerSubstep,
+                ..table1.clone()
+            },
+        ),
+        (
+            "box05 with noise per RK4 substep",
+            VdpTrackParams {
+                noise_rule: NoiseRule::PerSubstep,
+                ..box05.clone()
+            },
+        ),
+    ];
+    println!("oracle-greedy discounted base reward, {episodes} episodes (seeds 0..{episodes})");
+    println!(
+        "{:<46} {:>7} {:>7} {:>7} {:>9}",
+        "variant", "mean", "sd", "sem", "sem@50"
+    );
+    for (name, params) in variants {
+        let model = VdpTrack::new(params)?;
+        let r: Vec<f64> = (0..episodes)
+            .map(|seed| oracle_greedy_return(&model, seed))
+            .collect();
+        let n = r.len() as f64;
+        let mean = r.iter().sum::<f64>() / n;
+        let sd = (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        println!(
+            "{name:<46} {mean:>7.2} {sd:>7.2} {:>7.2} {:>9.2}",
+            sd / n.sqrt(),
+            sd / 50f64.sqrt()
+        );
+    }
+    Ok(())
+}
