@@ -1,1 +1,53 @@
-//! (placeholder: arrives with its issue)
+//! Online tree search for the plan step: DPW (double progressive widening MCTS, MCTS.jl's
+//! `DPWSolver`) over any generative [`mdh_core::Mdp`], which on a belief MDP such as the MDH-BMDP
+//! is PFT-DPW, and POMCPOW (Sunberg & Kochenderfer 2018) for POMDPs with continuous observations.
+//!
+//! Both planners keep their tree in a flat arena (struct of arrays with integer node ids) that is
+//! reused between planning calls, take an explicit generator (the same seed gives the same tree),
+//! honour both a query budget and an optional time budget, and surface model errors raised inside
+//! a search as errors (there is no silent fallback action).
+//!
+//! * [`Dpw`] / [`DpwConfig`]: DPW with option names and defaults as in MCTS.jl.
+//! * [`Pomcpow`] / [`PomcpowConfig`]: POMCPOW with option names and defaults as in POMCPOW.jl,
+//!   planning from a [`ParticleSet`] root belief.
+//! * [`ActionGenerator`] / [`PomcpowActionGenerator`]: how new actions are proposed under action
+//!   progressive widening (default: the model's `sample_action`).
+
+mod dpw;
+
+pub use dpw::{ActionGenerator, Dpw, DpwConfig, NodeInfo, SampleAction};
+
+/// Index meaning "no node" in the arenas' linked lists.
+pub(crate) const NONE: u32 = u32::MAX;
+
+/// Checks that `value` is finite and at least `min`, naming `field` otherwise.
+pub(crate) fn check_finite_min(field: &str, value: f64, min: f64) -> mdh_core::Result<()> {
+    if !value.is_finite() || value < min {
+        return Err(mdh_core::Error::invalid(
+            field,
+            value,
+            format!("must be a finite number >= {min}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that `value` is finite and strictly positive, naming `field` otherwise.
+pub(crate) fn check_positive(field: &str, value: f64) -> mdh_core::Result<()> {
+    if !value.is_finite() || value <= 0.0 {
+        return Err(mdh_core::Error::invalid(
+            field,
+            value,
+            "must be a finite number > 0",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a progressive-widening exponent: finite, in `[0, 1]`.
+pub(crate) fn check_alpha(field: &str, value: f64) -> mdh_core::Result<()> {
+    if !(0.0..=1.0).contains(&value) {
+        return Err(mdh_core::Error::invalid(field, value, "must lie in [0, 1]"));
+    }
+    Ok(())
+}

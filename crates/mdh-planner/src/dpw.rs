@@ -1,0 +1,1033 @@
+//! DPW: Monte-Carlo tree search with double progressive widening (MCTS.jl's `DPWSolver`).
+//!
+//! On a belief MDP (e.g. `MdhBmdp<ParticleFilter<P>>`) every tree state is a belief and this is
+//! PFT-DPW. Each node's state is stored exactly once in the arena (moved in from the generative
+//! model, never cloned); the root state is borrowed from the caller.
+
+use crate::{NONE, check_alpha, check_finite_min, check_positive};
+use mdh_core::{ActionStats, Actions, Error, Mdp, PlanInfo, Planner, Result, ValueEstimate};
+use rand::{Rng, RngExt};
+use std::time::{Duration, Instant};
+
+/// DPW options, named and defaulted as in MCTS.jl's `DPWSolver`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DpwConfig {
+    /// Number of tree queries (simulations) per planning call (`n_iterations`). Default 1000.
+    pub tree_queries: u64,
+    /// Optional wall-clock budget per planning call; the search stops at whichever of
+    /// `tree_queries` and `max_time` comes first. Default none.
+    pub max_time: Option<Duration>,
+    /// Maximum search depth (steps). Default 10.
+    pub depth: usize,
+    /// UCB exploration constant `c`. Default 1.0.
+    pub exploration_constant: f64,
+    /// Action widening: a new action when `children <= k_action * N^alpha_action`. Default 10.
+    pub k_action: f64,
+    /// Action widening exponent. Default 0.5.
+    pub alpha_action: f64,
+    /// State widening: a new child when `children <= k_state * n^alpha_state`. Default 10.
+    pub k_state: f64,
+    /// State widening exponent. Default 0.5.
+    pub alpha_state: f64,
+    /// Progressive widening on actions. When false (the default, for finite action sets) every
+    /// action is added at a node's first visit; must be true for continuous action spaces.
+    pub enable_action_pw: bool,
+    /// Initial `Q` of a new action node. Default 0.
+    pub init_q: f64,
+    /// Initial visit count of a new action node (also added to its parent's count). Default 0.
+    pub init_n: u64,
+    /// Keep the tree after planning so that [`Dpw::reroot`] can reuse the subtree under the real
+    /// action and next state. Default false.
+    pub keep_tree: bool,
+}
+
+impl Default for DpwConfig {
+    fn default() -> Self {
+        Self {
+            tree_queries: 1000,
+            max_time: None,
+            depth: 10,
+            exploration_constant: 1.0,
+            k_action: 10.0,
+            alpha_action: 0.5,
+            k_state: 10.0,
+            alpha_state: 0.5,
+            enable_action_pw: false,
+            init_q: 0.0,
+            init_n: 0,
+            keep_tree: false,
+        }
+    }
+}
+
+impl DpwConfig {
+    /// Checks every option; the error names the offending field.
+    pub fn validate(&self) -> Result<()> {
+        if self.tree_queries == 0 {
+            return Err(Error::invalid("tree_queries", 0, "must be at least 1"));
+        }
+        if self.tree_queries >= u64::from(u32::MAX / 4) {
+            return Err(Error::invalid(
+                "tree_queries",
+                self.tree_queries,
+                "must be below 2^30 (node ids are 32-bit); use max_time for long searches",
+            ));
+        }
+        if let Some(t) = self.max_time
+            && t.is_zero()
+        {
+            return Err(Error::invalid(
+                "max_time",
+                format!("{t:?}"),
+                "must be positive (or none)",
+            ));
+        }
+        if self.depth == 0 {
+            return Err(Error::invalid("depth", 0, "must be at least 1"));
+        }
+        check_finite_min("exploration_constant", self.exploration_constant, 0.0)?;
+        check_positive("k_action", self.k_action)?;
+        check_alpha("alpha_action", self.alpha_action)?;
+        check_positive("k_state", self.k_state)?;
+        check_alpha("alpha_state", self.alpha_state)?;
+        if !self.init_q.is_finite() {
+            return Err(Error::invalid("init_q", self.init_q, "must be finite"));
+        }
+        Ok(())
+    }
+}
+
+/// Where a new action is being proposed (for [`ActionGenerator`]s such as "heuristic first").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// Whether the node is the root of the search.
+    pub is_root: bool,
+    /// Number of actions the node already has.
+    pub children: usize,
+    /// The node's visit count.
+    pub visits: u64,
+    /// The node's depth in the tree (root = 0).
+    pub depth: usize,
+}
+
+/// Proposes actions under action progressive widening (MCTS.jl's `next_action`).
+pub trait ActionGenerator<M: Mdp + ?Sized> {
+    /// A new action to try at state `s`.
+    fn next_action<R: Rng + ?Sized>(
+        &mut self,
+        mdp: &M,
+        s: &M::State,
+        node: NodeInfo,
+        rng: &mut R,
+    ) -> M::Action;
+}
+
+/// The default generator: [`Mdp::sample_action`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SampleAction;
+
+impl<M: Mdp + ?Sized> ActionGenerator<M> for SampleAction {
+    fn next_action<R: Rng + ?Sized>(
+        &mut self,
+        mdp: &M,
+        s: &M::State,
+        _: NodeInfo,
+        rng: &mut R,
+    ) -> M::Action {
+        mdp.sample_action(s, rng)
+    }
+}
+
+/// The statistics part of the arena (states are kept apart so that they can be borrowed while
+/// the statistics are updated). State node 0 is the root.
+#[derive(Debug, Clone)]
+struct Tree<A> {
+    s_reward: Vec<f64>,
+    s_total_n: Vec<u64>,
+    s_first_action: Vec<u32>,
+    s_last_action: Vec<u32>,
+    s_n_actions: Vec<u32>,
+    s_next_sibling: Vec<u32>,
+    a_action: Vec<A>,
+    a_n: Vec<u64>,
+    a_q: Vec<f64>,
+    a_first_child: Vec<u32>,
+    a_last_child: Vec<u32>,
+    a_n_children: Vec<u32>,
+    a_next_sibling: Vec<u32>,
+}
+
+impl<A> Default for Tree<A> {
+    fn default() -> Self {
+        Self {
+            s_reward: Vec::new(),
+            s_total_n: Vec::new(),
+            s_first_action: Vec::new(),
+            s_last_action: Vec::new(),
+            s_n_actions: Vec::new(),
+            s_next_sibling: Vec::new(),
+            a_action: Vec::new(),
+            a_n: Vec::new(),
+            a_q: Vec::new(),
+            a_first_child: Vec::new(),
+            a_last_child: Vec::new(),
+            a_n_children: Vec::new(),
+            a_next_sibling: Vec::new(),
+        }
+    }
+}
+
+impl<A> Tree<A> {
+    fn clear(&mut self) {
+        self.s_reward.clear();
+        self.s_total_n.clear();
+        self.s_first_action.clear();
+        self.s_last_action.clear();
+        self.s_n_actions.clear();
+        self.s_next_sibling.clear();
+        self.a_action.clear();
+        self.a_n.clear();
+        self.a_q.clear();
+        self.a_first_child.clear();
+        self.a_last_child.clear();
+        self.a_n_children.clear();
+        self.a_next_sibling.clear();
+    }
+
+    fn reserve(&mut self, states: usize, actions: usize) {
+        let s = states.saturating_sub(self.s_reward.len());
+        self.s_reward.reserve(s);
+        self.s_total_n.reserve(s);
+        self.s_first_action.reserve(s);
+        self.s_last_action.reserve(s);
+        self.s_n_actions.reserve(s);
+        self.s_next_sibling.reserve(s);
+        let a = actions.saturating_sub(self.a_n.len());
+        self.a_action.reserve(a);
+        self.a_n.reserve(a);
+        self.a_q.reserve(a);
+        self.a_first_child.reserve(a);
+        self.a_last_child.reserve(a);
+        self.a_n_children.reserve(a);
+        self.a_next_sibling.reserve(a);
+    }
+
+    fn n_states(&self) -> usize {
+        self.s_reward.len()
+    }
+
+    fn n_actions(&self) -> usize {
+        self.a_n.len()
+    }
+
+    /// A new state node reached with reward `reward` (not yet linked to a parent).
+    fn push_state(&mut self, reward: f64) -> u32 {
+        let id = self.s_reward.len() as u32;
+        self.s_reward.push(reward);
+        self.s_total_n.push(0);
+        self.s_first_action.push(NONE);
+        self.s_last_action.push(NONE);
+        self.s_n_actions.push(0);
+        self.s_next_sibling.push(NONE);
+        id
+    }
+
+    /// A new action node under state node `s`, appended to its list of actions.
+    fn push_action(&mut self, s: u32, action: A, n: u64, q: f64) -> u32 {
+        let id = self.a_n.len() as u32;
+        self.a_action.push(action);
+        self.a_n.push(n);
+        self.a_q.push(q);
+        self.a_first_child.push(NONE);
+        self.a_last_child.push(NONE);
+        self.a_n_children.push(0);
+        self.a_next_sibling.push(NONE);
+        let si = s as usize;
+        let last = self.s_last_action[si];
+        if last == NONE {
+            self.s_first_action[si] = id;
+        } else {
+            self.a_next_sibling[last as usize] = id;
+        }
+        self.s_last_action[si] = id;
+        self.s_n_actions[si] += 1;
+        id
+    }
+
+    /// Links state node `child` under action node `a`.
+    fn link_child(&mut self, a: u32, child: u32) {
+        let ai = a as usize;
+        let last = self.a_last_child[ai];
+        if last == NONE {
+            self.a_first_child[ai] = child;
+        } else {
+            self.s_next_sibling[last as usize] = child;
+        }
+        self.a_last_child[ai] = child;
+        self.a_n_children[ai] += 1;
+    }
+
+    /// The `k`-th child (in creation order) of action node `a`.
+    fn nth_child(&self, a: u32, k: u32) -> u32 {
+        let mut c = self.a_first_child[a as usize];
+        for _ in 0..k {
+            c = self.s_next_sibling[c as usize];
+        }
+        c
+    }
+}
+
+/// DPW planner over the generative MDP `M` with leaf value estimate `V` and action proposals `G`.
+///
+/// Implements [`Planner`] with `Belief = M::State`: the root is the state (for a belief MDP, the
+/// belief) passed to [`Planner::action`]; it is borrowed, not copied. Selection is UCB
+/// `Q + c sqrt(ln N / n)` (unvisited actions first, ties broken by the generator); a state node's
+/// action gets a new child when its child count is `<= k_state n^alpha_state`, otherwise one of
+/// its children is drawn in proportion to how often it was generated (every generated state is its
+/// own child, so uniformly); the chosen action has the highest `Q` among visited root actions.
+#[derive(Debug)]
+pub struct Dpw<M: Mdp, V, G = SampleAction> {
+    mdp: M,
+    config: DpwConfig,
+    estimate: V,
+    generator: G,
+    tree: Tree<M::Action>,
+    /// `states[i]` is state node `i`'s state; `None` for the root (borrowed from the caller).
+    states: Vec<Option<M::State>>,
+    spare_tree: Tree<M::Action>,
+    spare_states: Vec<Option<M::State>>,
+    /// True when [`Dpw::reroot`] kept a subtree for the next call.
+    kept: bool,
+    depth_reached: usize,
+}
+
+impl<M: Mdp, V: ValueEstimate<M>> Dpw<M, V, SampleAction> {
+    /// Builds the planner after validating `config`. Fails when the action space is continuous
+    /// but `enable_action_pw` is false.
+    pub fn new(mdp: M, config: DpwConfig, estimate: V) -> Result<Self> {
+        config.validate()?;
+        if !config.enable_action_pw && matches!(mdp.actions(), Actions::Continuous) {
+            return Err(Error::invalid(
+                "enable_action_pw",
+                false,
+                "must be true for a continuous action space",
+            ));
+        }
+        if let Actions::Finite(a) = mdp.actions()
+            && a.is_empty()
+        {
+            return Err(Error::invalid("actions", "[]", "the action set is empty"));
+        }
+        Ok(Self {
+            mdp,
+            config,
+            estimate,
+            generator: SampleAction,
+            tree: Tree::default(),
+            states: Vec::new(),
+            spare_tree: Tree::default(),
+            spare_states: Vec::new(),
+            kept: false,
+            depth_reached: 0,
+        })
+    }
+}
+
+impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
+    /// Replaces the action generator used under action progressive widening.
+    pub fn with_action_generator<G2: ActionGenerator<M>>(self, generator: G2) -> Dpw<M, V, G2> {
+        Dpw {
+            mdp: self.mdp,
+            config: self.config,
+            estimate: self.estimate,
+            generator,
+            tree: self.tree,
+            states: self.states,
+            spare_tree: self.spare_tree,
+            spare_states: self.spare_states,
+            kept: false,
+            depth_reached: 0,
+        }
+    }
+
+    /// The MDP planned in.
+    pub fn mdp(&self) -> &M {
+        &self.mdp
+    }
+
+    /// The options.
+    pub fn config(&self) -> &DpwConfig {
+        &self.config
+    }
+
+    /// The leaf value estimate.
+    pub fn estimate_mut(&mut self) -> &mut V {
+        &mut self.estimate
+    }
+
+    /// Number of children (generated next states) of each root action after the last search, in
+    /// the order of [`PlanInfo::root`].
+    pub fn root_children(&self) -> Vec<usize> {
+        self.root_actions()
+            .map(|a| self.tree.a_n_children[a as usize] as usize)
+            .collect()
+    }
+
+    /// Visit count and child count of every action node in the tree (for checking the widening
+    /// rule): `(n, children)` per action node.
+    pub fn action_node_counts(&self) -> Vec<(u64, usize)> {
+        (0..self.tree.n_actions())
+            .map(|a| (self.tree.a_n[a], self.tree.a_n_children[a] as usize))
+            .collect()
+    }
+
+    /// Total visit count and action count of every state node: `(N, actions)` per state node.
+    pub fn state_node_counts(&self) -> Vec<(u64, usize)> {
+        (0..self.tree.n_states())
+            .map(|s| (self.tree.s_total_n[s], self.tree.s_n_actions[s] as usize))
+            .collect()
+    }
+
+    fn root_actions(&self) -> impl Iterator<Item = u32> + '_ {
+        let first = if self.tree.n_states() > 0 {
+            self.tree.s_first_action[0]
+        } else {
+            NONE
+        };
+        std::iter::successors((first != NONE).then_some(first), |&a| {
+            let n = self.tree.a_next_sibling[a as usize];
+            (n != NONE).then_some(n)
+        })
+    }
+
+    /// With `keep_tree`, makes the subtree under root action `action` and the first of its
+    /// children whose state satisfies `is_next` the tree of the next planning call (whose root
+    /// state the caller then passes to [`Planner::action`]; it should be the state `is_next`
+    /// matched). Returns whether such a child was found; if not (or without `keep_tree`) the next
+    /// call starts a fresh tree.
+    pub fn reroot<F: FnMut(&M::State) -> bool>(
+        &mut self,
+        action: &M::Action,
+        mut is_next: F,
+    ) -> bool {
+        self.kept = false;
+        if !self.config.keep_tree || self.tree.n_states() == 0 {
+            return false;
+        }
+        let Some(a) = self
+            .root_actions()
+            .find(|&a| self.tree.a_action[a as usize] == *action)
+        else {
+            return false;
+        };
+        let mut c = self.tree.a_first_child[a as usize];
+        while c != NONE {
+            if self.states[c as usize].as_ref().is_some_and(&mut is_next) {
+                self.extract_subtree(c);
+                self.kept = true;
+                return true;
+            }
+            c = self.tree.s_next_sibling[c as usize];
+        }
+        false
+    }
+
+    /// Copies the subtree rooted at state node `new_root` into the spare arena (moving states) and
+    /// swaps it in.
+    fn extract_subtree(&mut self, new_root: u32) {
+        let mut t = std::mem::take(&mut self.spare_tree);
+        let mut states = std::mem::take(&mut self.spare_states);
+        t.clear();
+        states.clear();
+        let old = &self.tree;
+        let root = t.push_state(0.0);
+        states.push(None);
+        let mut stack = vec![(new_root, root)];
+        while let Some((os, ns)) = stack.pop() {
+            t.s_total_n[ns as usize] = old.s_total_n[os as usize];
+            let mut a = old.s_first_action[os as usize];
+            while a != NONE {
+                let ai = a as usize;
+                let na = t.push_action(ns, old.a_action[ai].clone(), old.a_n[ai], old.a_q[ai]);
+                let mut c = old.a_first_child[ai];
+                while c != NONE {
+                    let nc = t.push_state(old.s_reward[c as usize]);
+                    states.push(self.states[c as usize].take());
+                    t.link_child(na, nc);
+                    stack.push((c, nc));
+                    c = old.s_next_sibling[c as usize];
+                }
+                a = old.a_next_sibling[ai];
+            }
+        }
+        self.spare_tree = std::mem::replace(&mut self.tree, t);
+        self.spare_states = std::mem::replace(&mut self.states, states);
+        self.spare_states.clear();
+    }
+
+    /// Adds the actions of state node `snode` (all of them at the first visit without action
+    /// widening; one new action when the widening criterion holds with it).
+    fn expand_actions<R: Rng + ?Sized>(
+        &mut self,
+        root: &M::State,
+        snode: u32,
+        level: usize,
+        rng: &mut R,
+    ) {
+        let si = snode as usize;
+        let s = if snode == 0 {
+            root
+        } else {
+            match self.states[si].as_ref() {
+                Some(s) => s,
+                None => root,
+            }
+        };
+        let cfg = &self.config;
+        if cfg.enable_action_pw {
+            let n_act = self.tree.s_n_actions[si];
+            let total = self.tree.s_total_n[si];
+            if f64::from(n_act) <= cfg.k_action * (total as f64).powf(cfg.alpha_action) {
+                let info = NodeInfo {
+                    is_root: snode == 0,
+                    children: n_act as usize,
+                    visits: total,
+                    depth: level,
+                };
+                let a = self.generator.next_action(&self.mdp, s, info, rng);
+                self.tree.push_action(snode, a, cfg.init_n, cfg.init_q);
+                self.tree.s_total_n[si] += cfg.init_n;
+            }
+        } else if self.tree.s_n_actions[si] == 0
+            && let Actions::Finite(actions) = self.mdp.actions()
+        {
+            for a in actions {
+                self.tree
+                    .push_action(snode, a.clone(), cfg.init_n, cfg.init_q);
+                self.tree.s_total_n[si] += cfg.init_n;
+            }
+        }
+    }
+
+    /// UCB selection among the actions of state node `snode`.
+    fn select<R: Rng + ?Sized>(&self, snode: u32, rng: &mut R) -> Result<u32> {
+        let si = snode as usize;
+        let c = self.config.exploration_constant;
+        let ltn = (self.tree.s_total_n[si] as f64).ln();
+        let mut best = NONE;
+        let mut best_ucb = f64::NEG_INFINITY;
+        let mut ties = 0u32;
+        let mut a = self.tree.s_first_action[si];
+        while a != NONE {
+            let ai = a as usize;
+            let n = self.tree.a_n[ai];
+            let q = self.tree.a_q[ai];
+            let ucb = if (ltn <= 0.0 && n == 0) || c == 0.0 {
+                q
+            } else if n == 0 {
+                f64::INFINITY
+            } else {
+                q + c * (ltn / n as f64).sqrt()
+            };
+            if ucb.is_nan() {
+                return Err(Error::Planner(format!(
+                    "UCB is NaN (q = {q}, n = {n}, ln N = {ltn})"
+                )));
+            }
+            if ucb > best_ucb || best == NONE {
+                best = a;
+                best_ucb = ucb;
+                ties = 1;
+            } else if ucb == best_ucb {
+                ties += 1;
+                if rng.random_range(0..ties) == 0 {
+                    best = a;
+                }
+            }
+            a = self.tree.a_next_sibling[ai];
+        }
+        if best == NONE {
+            return Err(Error::Planner("a tree node has no actions".into()));
+        }
+        Ok(best)
+    }
+
+    /// One simulation from state node `snode` with `d` steps to go, at tree level `level`.
+    fn simulate<R: Rng + ?Sized>(
+        &mut self,
+        root: &M::State,
+        snode: u32,
+        d: usize,
+        level: usize,
+        rng: &mut R,
+    ) -> Result<f64> {
+        self.depth_reached = self.depth_reached.max(level);
+        let si = snode as usize;
+        {
+            let s = self.state(root, snode)?;
+            if d == 0 || self.mdp.is_terminal(s) {
+                return Ok(0.0);
+            }
+        }
+        self.expand_actions(root, snode, level, rng);
+        let anode = self.select(snode, rng)?;
+        let ai = anode as usize;
+        let gamma = self.mdp.discount();
+        let n_children = self.tree.a_n_children[ai];
+        let widen = n_children == 0
+            || f64::from(n_children)
+                <= self.config.k_state * (self.tree.a_n[ai] as f64).powf(self.config.alpha_state);
+        let q = if widen {
+            let (sp, r) = {
+                let s = self.state(root, snode)?;
+                self.mdp.step(s, &self.tree.a_action[ai], rng)?
+            };
+            check_reward(r)?;
+            let v = if d <= 1 || self.mdp.is_terminal(&sp) {
+                0.0
+            } else {
+                self.estimate.estimate(&self.mdp, &sp, d - 1, rng)?
+            };
+            if v.is_nan() {
+                return Err(Error::Planner("the value estimate returned NaN".into()));
+            }
+            let child = self.tree.push_state(r);
+            self.states.push(Some(sp));
+            self.tree.link_child(anode, child);
+            self.depth_reached = self.depth_reached.max(level + 1);
+            r + gamma * v
+        } else {
+            let k = rng.random_range(0..n_children);
+            let child = self.tree.nth_child(anode, k);
+            let r = self.tree.s_reward[child as usize];
+            r + gamma * self.simulate(root, child, d - 1, level + 1, rng)?
+        };
+        self.tree.a_n[ai] += 1;
+        self.tree.s_total_n[si] += 1;
+        let n = self.tree.a_n[ai] as f64;
+        self.tree.a_q[ai] += (q - self.tree.a_q[ai]) / n;
+        Ok(q)
+    }
+
+    fn state<'a>(&'a self, root: &'a M::State, snode: u32) -> Result<&'a M::State> {
+        if snode == 0 {
+            return Ok(root);
+        }
+        self.states[snode as usize]
+            .as_ref()
+            .ok_or_else(|| Error::Planner(format!("tree node {snode} has no state")))
+    }
+
+    fn info(&self, queries: u64, elapsed: Duration) -> PlanInfo<M::Action> {
+        PlanInfo {
+            root: self
+                .root_actions()
+                .map(|a| ActionStats {
+                    action: self.tree.a_action[a as usize].clone(),
+                    visits: self.tree.a_n[a as usize],
+                    q: self.tree.a_q[a as usize],
+                })
+                .collect(),
+            tree_size: self.tree.n_states() + self.tree.n_actions(),
+            depth_reached: self.depth_reached,
+            queries,
+            elapsed,
+        }
+    }
+}
+
+fn check_reward(r: f64) -> Result<()> {
+    if r.is_nan() {
+        return Err(Error::Model(
+            "the generative model returned a NaN reward".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// The best action by `Q` among visited actions (all actions when none was visited); the first
+/// one on ties.
+pub(crate) fn best_by_q<A: Clone>(root: &[ActionStats<A>]) -> Option<A> {
+    let any_visited = root.iter().any(|a| a.visits > 0);
+    root.iter()
+        .filter(|a| !any_visited || a.visits > 0)
+        .fold(None::<&ActionStats<A>>, |best, a| match best {
+            Some(b) if a.q <= b.q => Some(b),
+            _ => Some(a),
+        })
+        .map(|a| a.action.clone())
+}
+
+impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G> {
+    type Belief = M::State;
+    type Action = M::Action;
+
+    fn action<R: Rng + ?Sized>(
+        &mut self,
+        b: &M::State,
+        rng: &mut R,
+    ) -> Result<(M::Action, PlanInfo<M::Action>)> {
+        let start = Instant::now();
+        if !self.kept {
+            self.tree.clear();
+            self.states.clear();
+            self.tree.push_state(0.0);
+            self.states.push(None);
+        }
+        self.kept = false;
+        let q = self.config.tree_queries as usize;
+        let per_state = match self.mdp.actions() {
+            Actions::Finite(a) if !self.config.enable_action_pw => a.len(),
+            _ => 2,
+        };
+        self.tree.reserve(q + 1, (q + 1) * per_state.min(16));
+        self.states
+            .reserve((q + 1).saturating_sub(self.states.len()));
+        self.depth_reached = 0;
+        let mut queries = 0;
+        let result = (|| {
+            while queries < self.config.tree_queries {
+                self.simulate(b, 0, self.config.depth, 0, rng)?;
+                queries += 1;
+                if let Some(t) = self.config.max_time
+                    && start.elapsed() >= t
+                {
+                    break;
+                }
+            }
+            Ok(())
+        })();
+        if let Err(e) = result {
+            // The tree is inconsistent after a failed simulation: never reuse it.
+            self.tree.clear();
+            self.states.clear();
+            return Err(e);
+        }
+        let info = self.info(queries, start.elapsed());
+        let action = best_by_q(&info.root)
+            .ok_or_else(|| Error::Planner("the root has no actions".into()))?;
+        Ok((action, info))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mdh_core::{ConstantValue, RandomMdpRollout, rng_from_seed};
+
+    /// Two-armed chain: from the start (0), action 0 pays +1 now and leads to a dead end paying 0;
+    /// action 1 pays 0 for three steps and then +10. With gamma 0.95 action 1 is optimal
+    /// (0.95^3 * 10 = 8.57 > 1).
+    #[derive(Debug, Clone)]
+    struct Chain;
+    const CHAIN_ACTIONS: [u8; 2] = [0, 1];
+
+    impl Mdp for Chain {
+        type State = u8; // 0 start, 1..=3 the long arm, 4 payoff reached, 9 dead end
+        type Action = u8;
+        fn discount(&self) -> f64 {
+            0.95
+        }
+        fn is_terminal(&self, s: &u8) -> bool {
+            *s == 9 || *s == 4
+        }
+        fn actions(&self) -> Actions<'_, u8> {
+            Actions::Finite(&CHAIN_ACTIONS)
+        }
+        fn step<R: Rng + ?Sized>(&self, s: &u8, a: &u8, _: &mut R) -> Result<(u8, f64)> {
+            Ok(match (*s, *a) {
+                (0, 0) => (9, 1.0),
+                (0, 1) => (1, 0.0),
+                (3, _) => (4, 10.0),
+                (s, _) => (s + 1, 0.0),
+            })
+        }
+    }
+
+    #[test]
+    fn picks_delayed_reward_arm() {
+        let cfg = DpwConfig {
+            tree_queries: 2000,
+            exploration_constant: 5.0,
+            k_state: 1.0,
+            alpha_state: 0.0,
+            ..Default::default()
+        };
+        let mut p = Dpw::new(Chain, cfg, RandomMdpRollout).unwrap();
+        let (a, info) = p.action(&0, &mut rng_from_seed(1)).unwrap();
+        assert_eq!(a, 1);
+        let q1 = info.root.iter().find(|s| s.action == 1).unwrap().q;
+        assert!((q1 - 0.95f64.powi(3) * 10.0).abs() < 1e-9, "Q(1) = {q1}");
+        assert_eq!(info.queries, 2000);
+        assert_eq!(info.depth_reached, 4);
+    }
+
+    /// A deterministic bandit of one step: action i pays `REWARDS[i]`.
+    #[derive(Debug, Clone)]
+    struct Bandit;
+    const BANDIT_ACTIONS: [usize; 3] = [0, 1, 2];
+    const REWARDS: [f64; 3] = [0.31, 0.52, 0.93];
+
+    impl Mdp for Bandit {
+        type State = u32;
+        type Action = usize;
+        fn discount(&self) -> f64 {
+            0.9
+        }
+        fn is_terminal(&self, s: &u32) -> bool {
+            *s > 0
+        }
+        fn actions(&self) -> Actions<'_, usize> {
+            Actions::Finite(&BANDIT_ACTIONS)
+        }
+        fn step<R: Rng + ?Sized>(&self, _: &u32, a: &usize, _: &mut R) -> Result<(u32, f64)> {
+            Ok((1, REWARDS[*a]))
+        }
+    }
+
+    #[test]
+    fn ucb_visit_counts_follow_the_formula() {
+        let c = 0.7;
+        let queries = 500;
+        let cfg = DpwConfig {
+            tree_queries: queries,
+            exploration_constant: c,
+            k_state: 0.5,
+            alpha_state: 0.0,
+            ..Default::default()
+        };
+        let mut p = Dpw::new(Bandit, cfg, ConstantValue(0.0)).unwrap();
+        let (a, info) = p.action(&0, &mut rng_from_seed(3)).unwrap();
+        assert_eq!(a, 2);
+        // Independent replay of UCB1 with exact Q: the first query sees N = 0 (UCB = Q = 0 for all,
+        // a tie), the second N = 1 (ln N = 0: visited Q vs unvisited 0), then unvisited first.
+        // The order of the first visits does not change later UCB values once all are visited.
+        let mut n = [0u64; 3];
+        let mut total = 0u64;
+        for (i, s) in info.root.iter().enumerate() {
+            assert!(s.visits >= 1);
+            assert!((s.q - REWARDS[i]).abs() < 1e-12);
+        }
+        n.iter_mut().for_each(|x| *x = 1);
+        total += 3;
+        while total < queries {
+            let ltn = (total as f64).ln();
+            let best = (0..3)
+                .max_by(|&i, &j| {
+                    let ui = REWARDS[i] + c * (ltn / n[i] as f64).sqrt();
+                    let uj = REWARDS[j] + c * (ltn / n[j] as f64).sqrt();
+                    ui.partial_cmp(&uj).unwrap()
+                })
+                .unwrap();
+            n[best] += 1;
+            total += 1;
+        }
+        let got: Vec<u64> = info.root.iter().map(|s| s.visits).collect();
+        assert_eq!(got, n.to_vec());
+        assert_eq!(info.tree_size, 1 + 3 + 3);
+    }
+
+    /// A deterministic MDP with a continuous action in [0, 1) whose next state counts the steps.
+    #[derive(Debug, Clone)]
+    struct Line;
+    impl Mdp for Line {
+        type State = (u32, f64);
+        type Action = f64;
+        fn discount(&self) -> f64 {
+            0.9
+        }
+        fn is_terminal(&self, _: &(u32, f64)) -> bool {
+            false
+        }
+        fn actions(&self) -> Actions<'_, f64> {
+            Actions::Continuous
+        }
+        fn sample_action<R: Rng + ?Sized>(&self, _: &(u32, f64), rng: &mut R) -> f64 {
+            rng.random::<f64>()
+        }
+        fn step<R: Rng + ?Sized>(
+            &self,
+            s: &(u32, f64),
+            a: &f64,
+            _: &mut R,
+        ) -> Result<((u32, f64), f64)> {
+            Ok(((s.0 + 1, *a), -(a - 0.7).abs()))
+        }
+    }
+
+    /// The child count a widening rule `children <= k n^alpha` produces after `n` visits.
+    fn widened(n: u64, k: f64, alpha: f64, init: u64) -> usize {
+        let mut c = 0usize;
+        for visits in init..init + n {
+            if c == 0 || c as f64 <= k * (visits as f64).powf(alpha) {
+                c += 1;
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn widening_counts_follow_the_formula() {
+        let cfg = DpwConfig {
+            tree_queries: 3000,
+            depth: 4,
+            enable_action_pw: true,
+            k_action: 2.0,
+            alpha_action: 0.4,
+            k_state: 1.5,
+            alpha_state: 0.3,
+            exploration_constant: 0.5,
+            ..Default::default()
+        };
+        let mut p = Dpw::new(Line, cfg.clone(), ConstantValue(0.0)).unwrap();
+        let (_, info) = p.action(&(0, 0.0), &mut rng_from_seed(5)).unwrap();
+        assert_eq!(info.queries, 3000);
+        let actions = p.action_node_counts();
+        let mut checked = 0;
+        for &(n, children) in &actions {
+            if n > 0 {
+                assert_eq!(
+                    children,
+                    widened(n, cfg.k_state, cfg.alpha_state, 0),
+                    "n = {n}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 10);
+        for &(total, n_act) in &p.state_node_counts() {
+            // Widening happens once per visit that does not stop at the node (depth or terminal):
+            // a node with total count N was widened on N visits.
+            if total > 0 {
+                assert_eq!(n_act, widened(total, cfg.k_action, cfg.alpha_action, 0));
+            }
+        }
+        let root_total: u64 = info.root.iter().map(|a| a.visits).sum();
+        assert_eq!(root_total, 3000);
+    }
+
+    #[test]
+    fn same_seed_same_info() {
+        let cfg = DpwConfig {
+            tree_queries: 700,
+            enable_action_pw: true,
+            ..Default::default()
+        };
+        let run = |seed| {
+            let mut p = Dpw::new(Line, cfg.clone(), RandomMdpRollout).unwrap();
+            let (a, mut info) = p.action(&(0, 0.0), &mut rng_from_seed(seed)).unwrap();
+            info.elapsed = Duration::ZERO;
+            (a, info)
+        };
+        assert_eq!(run(11), run(11));
+        assert_ne!(run(11).1, run(12).1);
+    }
+
+    #[test]
+    fn max_time_is_honoured() {
+        let cfg = DpwConfig {
+            tree_queries: 1 << 29,
+            max_time: Some(Duration::from_millis(30)),
+            enable_action_pw: true,
+            ..Default::default()
+        };
+        let mut p = Dpw::new(Line, cfg, RandomMdpRollout).unwrap();
+        let (_, info) = p.action(&(0, 0.0), &mut rng_from_seed(1)).unwrap();
+        assert!(info.queries < 1 << 29);
+        assert!(info.queries > 0);
+        assert!(info.elapsed >= Duration::from_millis(30));
+    }
+
+    #[derive(Debug, Clone)]
+    struct Failing;
+    impl Mdp for Failing {
+        type State = u32;
+        type Action = u8;
+        fn discount(&self) -> f64 {
+            0.9
+        }
+        fn is_terminal(&self, _: &u32) -> bool {
+            false
+        }
+        fn actions(&self) -> Actions<'_, u8> {
+            Actions::Finite(&CHAIN_ACTIONS)
+        }
+        fn step<R: Rng + ?Sized>(&self, s: &u32, _: &u8, _: &mut R) -> Result<(u32, f64)> {
+            if *s >= 2 {
+                Err(Error::Model("boom".into()))
+            } else {
+                Ok((s + 1, 0.0))
+            }
+        }
+    }
+
+    #[test]
+    fn model_errors_surface() {
+        let cfg = DpwConfig {
+            k_state: 1.0,
+            alpha_state: 0.0,
+            ..Default::default()
+        };
+        let mut p = Dpw::new(Failing, cfg, ConstantValue(0.0)).unwrap();
+        let e = p.action(&0, &mut rng_from_seed(1)).unwrap_err();
+        assert_eq!(e, Error::Model("boom".into()));
+        // The planner stays usable (fresh tree) afterwards.
+        assert!(p.action(&0, &mut rng_from_seed(1)).is_err());
+    }
+
+    #[test]
+    fn invalid_config_names_the_field() {
+        let bad = |f: fn(&mut DpwConfig), field: &str| {
+            let mut c = DpwConfig::default();
+            f(&mut c);
+            match c.validate() {
+                Err(Error::InvalidParameter { field: got, .. }) => assert_eq!(got, field),
+                other => panic!("expected an error on {field}, got {other:?}"),
+            }
+        };
+        bad(|c| c.tree_queries = 0, "tree_queries");
+        bad(|c| c.depth = 0, "depth");
+        bad(
+            |c| c.exploration_constant = f64::NAN,
+            "exploration_constant",
+        );
+        bad(|c| c.k_action = 0.0, "k_action");
+        bad(|c| c.alpha_action = 1.5, "alpha_action");
+        bad(|c| c.k_state = -1.0, "k_state");
+        bad(|c| c.alpha_state = f64::NAN, "alpha_state");
+        bad(|c| c.init_q = f64::INFINITY, "init_q");
+        bad(|c| c.max_time = Some(Duration::ZERO), "max_time");
+        assert!(DpwConfig::default().validate().is_ok());
+        match Dpw::new(Line, DpwConfig::default(), ConstantValue(0.0)) {
+            Err(Error::InvalidParameter { field, .. }) => assert_eq!(field, "enable_action_pw"),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn keep_tree_reuses_the_subtree() {
+        let cfg = DpwConfig {
+            tree_queries: 400,
+            keep_tree: true,
+            exploration_constant: 5.0,
+            k_state: 1.0,
+            alpha_state: 0.0,
+            ..Default::default()
+        };
+        let mut p = Dpw::new(Chain, cfg, RandomMdpRollout).unwrap();
+        let mut rng = rng_from_seed(2);
+        let (a, _) = p.action(&0, &mut rng).unwrap();
+        assert_eq!(a, 1);
+        // Node of state 1 under action 1 had (almost) all the visits of that action.
+        assert!(p.reroot(&1, |s| *s == 1));
+        let kept_visits: u64 = p.state_node_counts()[0].0;
+        assert!(kept_visits > 100, "{kept_visits}");
+        let (_, info) = p.action(&1, &mut rng).unwrap();
+        let total: u64 = info.root.iter().map(|s| s.visits).sum();
+        assert_eq!(total, kept_visits + 400);
+        // Without a match the next call starts afresh.
+        assert!(!p.reroot(&0, |s| *s == 77));
+        let (_, info) = p.action(&1, &mut rng).unwrap();
+        assert_eq!(info.root.iter().map(|s| s.visits).sum::<u64>(), 400);
+    }
+}
