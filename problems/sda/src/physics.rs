@@ -1,0 +1,318 @@
+//! Orbital physics: two-body + J2 + exponential drag in an Earth-centred inertial (ECI) frame,
+//! fixed-step RK4, Earth rotation and topocentric (range, azimuth, elevation) geometry.
+//!
+//! Modelling choices (documented in `docs/experiments/sda.md`):
+//! * ECI state `(r, v)` in metres and m/s; the epoch's Greenwich sidereal angle is 0, so
+//!   `ECEF = R_z(omega_E t) ECI`.
+//! * Spherical Earth of radius [`R_EARTH`] for altitudes (drag) and ground sites (geodetic =
+//!   geocentric latitude).
+//! * Drag `a = -1/2 B rho(h) |v_rel| v_rel` with `v_rel = v - omega_E x r` (co-rotating atmosphere),
+//!   `B = Cd A / m` in m^2/kg, and Vallado's exponential density table.
+
+use nalgebra::{SVector, Vector3};
+
+/// Earth's gravitational parameter `GM` in m^3/s^2.
+pub const GM: f64 = 3.986_004_415e14;
+/// Earth's equatorial radius in metres (also the radius of the spherical Earth used here).
+pub const R_EARTH: f64 = 6_378_136.3;
+/// Earth's second zonal harmonic.
+pub const J2: f64 = 1.082_635_819_196_7e-3;
+/// Earth's rotation rate in rad/s.
+pub const OMEGA_EARTH: f64 = 7.292_115_146_706_979e-5;
+
+/// An ECI state `(x, y, z, vx, vy, vz)` in metres and m/s.
+pub type OrbitState = SVector<f64, 6>;
+
+/// Vallado's exponential atmosphere: `(h0 [km], rho0 [kg/m^3], H [km])` per band; the band of an
+/// altitude is the one with the largest `h0 <= h` (the 0 km band below 0, the 1000 km band above).
+pub const DENSITY_TABLE: [(f64, f64, f64); 28] = [
+    (0.0, 1.225, 7.249),
+    (25.0, 3.899e-2, 6.349),
+    (30.0, 1.774e-2, 6.682),
+    (40.0, 3.972e-3, 7.554),
+    (50.0, 1.057e-3, 8.382),
+    (60.0, 3.206e-4, 7.714),
+    (70.0, 8.770e-5, 6.549),
+    (80.0, 1.905e-5, 5.799),
+    (90.0, 3.396e-6, 5.382),
+    (100.0, 5.297e-7, 5.877),
+    (110.0, 9.661e-8, 7.263),
+    (120.0, 2.438e-8, 9.473),
+    (130.0, 8.484e-9, 12.636),
+    (140.0, 3.845e-9, 16.149),
+    (150.0, 2.070e-9, 22.523),
+    (180.0, 5.464e-10, 29.740),
+    (200.0, 2.789e-10, 37.105),
+    (250.0, 7.248e-11, 45.546),
+    (300.0, 2.418e-11, 53.628),
+    (350.0, 9.518e-12, 53.298),
+    (400.0, 3.725e-12, 58.515),
+    (450.0, 1.585e-12, 60.828),
+    (500.0, 6.967e-13, 63.822),
+    (600.0, 1.454e-13, 71.835),
+    (700.0, 3.614e-14, 88.667),
+    (800.0, 1.170e-14, 124.64),
+    (900.0, 5.245e-15, 181.05),
+    (1000.0, 3.019e-15, 268.00),
+];
+
+/// Atmospheric density in kg/m^3 at altitude `h_m` metres (exponential model, [`DENSITY_TABLE`]).
+pub fn density(h_m: f64) -> f64 {
+    let h_km = h_m / 1000.0;
+    let mut band = DENSITY_TABLE[0];
+    for row in DENSITY_TABLE.iter() {
+        if row.0 <= h_km {
+            band = *row;
+        } else {
+            break;
+        }
+    }
+    let (h0, rho0, scale) = band;
+    rho0 * (-(h_km - h0) / scale).exp()
+}
+
+/// Which perturbations the dynamics include (two-body gravity is always on).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+pub struct ForceModel {
+    /// Include the J2 zonal harmonic.
+    pub j2: bool,
+    /// Include atmospheric drag.
+    pub drag: bool,
+}
+
+impl Default for ForceModel {
+    fn default() -> Self {
+        Self {
+            j2: true,
+            drag: true,
+        }
+    }
+}
+
+/// Acceleration (m/s^2) of an object at ECI state `x` with ballistic coefficient `b` (m^2/kg).
+pub fn acceleration(x: &OrbitState, b: f64, forces: ForceModel) -> Vector3<f64> {
+    let r = Vector3::new(x[0], x[1], x[2]);
+    let r2 = r.norm_squared();
+    let rn = r2.sqrt();
+    let mut a = r * (-GM / (r2 * rn));
+    if forces.j2 {
+        let z2 = r[2] * r[2] / r2;
+        let f = -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2 * r2 * rn);
+        a[0] += f * r[0] * (1.0 - 5.0 * z2);
+        a[1] += f * r[1] * (1.0 - 5.0 * z2);
+        a[2] += f * r[2] * (3.0 - 5.0 * z2);
+    }
+    if forces.drag && b > 0.0 {
+        let v_rel = Vector3::new(x[3] + OMEGA_EARTH * r[1], x[4] - OMEGA_EARTH * r[0], x[5]);
+        let rho = density(rn - R_EARTH);
+        a -= v_rel * (0.5 * b * rho * v_rel.norm());
+    }
+    a
+}
+
+fn derivative(x: &OrbitState, b: f64, forces: ForceModel) -> OrbitState {
+    let a = acceleration(x, b, forces);
+    OrbitState::new(x[3], x[4], x[5], a[0], a[1], a[2])
+}
+
+/// One classical fourth-order Runge-Kutta step of length `h` seconds.
+pub fn rk4_step(x: &OrbitState, h: f64, b: f64, forces: ForceModel) -> OrbitState {
+    let k1 = derivative(x, b, forces);
+    let k2 = derivative(&(x + k1 * (0.5 * h)), b, forces);
+    let k3 = derivative(&(x + k2 * (0.5 * h)), b, forces);
+    let k4 = derivative(&(x + k3 * h), b, forces);
+    x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
+}
+
+/// Propagates `x` by `duration` seconds with equal RK4 substeps of at most `max_substep` seconds.
+pub fn propagate(
+    x: &OrbitState,
+    duration: f64,
+    max_substep: f64,
+    b: f64,
+    forces: ForceModel,
+) -> OrbitState {
+    if duration <= 0.0 {
+        return *x;
+    }
+    let n = (duration / max_substep).ceil().max(1.0) as usize;
+    let h = duration / n as f64;
+    let mut y = *x;
+    for _ in 0..n {
+        y = rk4_step(&y, h, b, forces);
+    }
+    y
+}
+
+/// The ECI state of a circular orbit at altitude `alt_m` with inclination `inc`, right ascension of
+/// the ascending node `raan` and argument of latitude `u` (radians).
+pub fn circular_state(alt_m: f64, inc: f64, raan: f64, u: f64) -> OrbitState {
+    let a = R_EARTH + alt_m;
+    let v = (GM / a).sqrt();
+    let (so, co) = raan.sin_cos();
+    let (si, ci) = inc.sin_cos();
+    let (su, cu) = u.sin_cos();
+    OrbitState::new(
+        a * (co * cu - so * su * ci),
+        a * (so * cu + co * su * ci),
+        a * su * si,
+        v * (-co * su - so * cu * ci),
+        v * (-so * su + co * cu * ci),
+        v * cu * si,
+    )
+}
+
+/// Specific orbital energy `v^2/2 - GM/r` (two-body), J/kg.
+pub fn specific_energy(x: &OrbitState) -> f64 {
+    let r = Vector3::new(x[0], x[1], x[2]).norm();
+    let v2 = x[3] * x[3] + x[4] * x[4] + x[5] * x[5];
+    0.5 * v2 - GM / r
+}
+
+/// Specific angular momentum `r x v`, m^2/s.
+pub fn angular_momentum(x: &OrbitState) -> Vector3<f64> {
+    let r = Vector3::new(x[0], x[1], x[2]);
+    let v = Vector3::new(x[3], x[4], x[5]);
+    r.cross(&v)
+}
+
+/// Osculating semi-major axis `a = -GM / (2 energy)`, metres.
+pub fn semi_major_axis(x: &OrbitState) -> f64 {
+    -GM / (2.0 * specific_energy(x))
+}
+
+/// Osculating right ascension of the ascending node, radians in `(-pi, pi]`.
+pub fn raan(x: &OrbitState) -> f64 {
+    let h = angular_momentum(x);
+    h[0].atan2(-h[1])
+}
+
+/// Osculating inclination, radians.
+pub fn inclination(x: &OrbitState) -> f64 {
+    let h = angular_momentum(x);
+    (h[2] / h.norm()).clamp(-1.0, 1.0).acos()
+}
+
+/// Osculating argument of latitude (angle from the ascending node to `r` in the orbit plane),
+/// radians in `(-pi, pi]`.
+pub fn argument_of_latitude(x: &OrbitState) -> f64 {
+    let r = Vector3::new(x[0], x[1], x[2]);
+    let h = angular_momentum(x).normalize();
+    let node = Vector3::new(-h[1], h[0], 0.0);
+    let node = if node.norm() < 1e-12 {
+        Vector3::x()
+    } else {
+        node.normalize()
+    };
+    let q = h.cross(&node);
+    r.dot(&q).atan2(r.dot(&node))
+}
+
+/// ECI position at time `t` seconds after the epoch, rotated into ECEF.
+pub fn eci_to_ecef(r: &Vector3<f64>, t: f64) -> Vector3<f64> {
+    let (s, c) = (OMEGA_EARTH * t).sin_cos();
+    Vector3::new(c * r[0] + s * r[1], -s * r[0] + c * r[1], r[2])
+}
+
+/// A ground site on the spherical Earth: position in ECEF and its local east-north-up axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundSite {
+    /// Latitude in radians.
+    pub latitude: f64,
+    /// East longitude in radians.
+    pub longitude: f64,
+    /// Altitude above the sphere in metres.
+    pub altitude: f64,
+    /// ECEF position, metres.
+    pub ecef: Vector3<f64>,
+    east: Vector3<f64>,
+    north: Vector3<f64>,
+    up: Vector3<f64>,
+}
+
+/// Topocentric measurement of an object from a site.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Topocentric {
+    /// Slant range, metres.
+    pub range: f64,
+    /// Azimuth from north towards east, radians in `[0, 2 pi)`.
+    pub azimuth: f64,
+    /// Elevation above the local horizontal plane, radians in `[-pi/2, pi/2]`.
+    pub elevation: f64,
+}
+
+impl GroundSite {
+    /// A site at latitude/longitude (radians) and altitude (metres) on the spherical Earth.
+    pub fn new(latitude: f64, longitude: f64, altitude: f64) -> Self {
+        let (sl, cl) = latitude.sin_cos();
+        let (so, co) = longitude.sin_cos();
+        let up = Vector3::new(cl * co, cl * so, sl);
+        Self {
+            latitude,
+            longitude,
+            altitude,
+            ecef: up * (R_EARTH + altitude),
+            east: Vector3::new(-so, co, 0.0),
+            north: Vector3::new(-sl * co, -sl * so, cl),
+            up,
+        }
+    }
+
+    /// The site directly below an ECEF position (the sub-satellite point), at altitude 0.
+    pub fn below(ecef: &Vector3<f64>) -> Self {
+        let lat = (ecef[2] / ecef.norm()).clamp(-1.0, 1.0).asin();
+        let lon = ecef[1].atan2(ecef[0]);
+        Self::new(lat, lon, 0.0)
+    }
+
+    /// Range, azimuth and elevation of an object at ECEF position `ecef`.
+    pub fn observe_ecef(&self, ecef: &Vector3<f64>) -> Topocentric {
+        let d = ecef - self.ecef;
+        let (e, n, u) = (d.dot(&self.east), d.dot(&self.north), d.dot(&self.up));
+        let range = d.norm();
+        let mut azimuth = e.atan2(n);
+        if azimuth < 0.0 {
+            azimuth += std::f64::consts::TAU;
+        }
+        if azimuth >= std::f64::consts::TAU {
+            azimuth = 0.0;
+        }
+        let elevation = if range > 0.0 {
+            (u / range).clamp(-1.0, 1.0).asin()
+        } else {
+            std::f64::consts::FRAC_PI_2
+        };
+        Topocentric {
+            range,
+            azimuth,
+            elevation,
+        }
+    }
+
+    /// Range, azimuth and elevation of an object at ECI state `x`, at time `t` after the epoch.
+    pub fn observe(&self, x: &OrbitState, t: f64) -> Topocentric {
+        let r = Vector3::new(x[0], x[1], x[2]);
+        self.observe_ecef(&eci_to_ecef(&r, t))
+    }
+}
+
+/// Wraps an angle to `(-pi, pi]`.
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let mut w = a % TAU;
+    if w > PI {
+        w -= TAU;
+    } else if w <= -PI {
+        w += TAU;
+    }
+    w
+}
+
+/// Wraps an angle to `[0, 2 pi)`.
+pub fn wrap_two_pi(a: f64) -> f64 {
+    use std::f64::consts::TAU;
+    let w = a.rem_euclid(TAU);
+    if w >= TAU { 0.0 } else { w }
+}
