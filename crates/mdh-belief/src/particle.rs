@@ -1,0 +1,459 @@
+//! The bootstrap (SIR) particle filter.
+//!
+//! One update `b -> b'` with action `a` and observation `o`:
+//!
+//! 1. **Resample the prior if it is degenerate.** When the normalised effective sample size of `b`
+//!    is below [`ParticleFilterConfig::resample_threshold`] (or the threshold is 1, "always"),
+//!    ancestors are drawn by systematic (low-variance) resampling and the prior weights become
+//!    uniform. Resampling is done here, at the start of the next update, rather than at the end of
+//!    the previous one: the posterior a caller sees keeps its weights (so its mean, covariance and
+//!    ESS carry the observation's full information), and the resampled ancestors are propagated
+//!    straight into the new particle vector, so no state is ever cloned.
+//! 2. **Propagate** each (ancestor) particle with the model's generative transition.
+//! 3. **Weight** in log space: `ln w'_j = ln w_j + ln p(o | s_j, a, s'_j)`, max-subtracted before
+//!    exponentiation, then normalised. The prior weights are kept when no resampling happened.
+//! 4. **Marginal likelihood**: `ln p(o | b, a) = ln sum_j w_j p(o | s_j, a, s'_j)` with the
+//!    normalised prior weights (the standard SIR estimate), which is the logsumexp of step 3.
+//!
+//! **Depletion.** When every new weight is zero or non-finite (the observation lies outside what
+//! any propagated particle can explain; a NaN or `+inf` log-likelihood, which the
+//! `ObservationModel` contract forbids, counts as zero weight), the update reports
+//! [`Recovery::ParticleDepletion`] and recovers by the rule: *keep the propagated particles with
+//! their prior weights (the observation is ignored for this hypothesis) and report
+//! `ln p(o | b, a) =` [`DEPLETED_LOG_LIKELIHOOD`]*, a finite value far below any log-likelihood a
+//! particle can explain, so that a hypothesis that cannot explain the data loses against one that
+//! can, while the hypothesis weights stay finite.
+
+use mdh_core::{ActionOf, Error, ObservationModel, ObservationOf, Recovery, Result, StateOf};
+use mdh_core::{Update, Updater};
+use nalgebra::{SMatrix, SVector};
+use rand::{Rng, RngExt};
+
+/// The log marginal likelihood a particle filter reports after particle depletion (see the module
+/// documentation): finite, and lower than that of any observation a particle explains to within
+/// about 1,400 standard deviations of a Gaussian likelihood.
+pub const DEPLETED_LOG_LIKELIHOOD: f64 = -1.0e6;
+
+/// Configuration of a [`ParticleFilter`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParticleFilterConfig {
+    /// Number of particles drawn for the initial belief (the paper uses 250 per hypothesis).
+    pub particles: usize,
+    /// Resample when the normalised effective sample size `ESS / n` falls below this value; in
+    /// `[0, 1]`, where 0 means never and 1 means at every update.
+    pub resample_threshold: f64,
+}
+
+impl Default for ParticleFilterConfig {
+    /// 250 particles, resampling below half the particle count.
+    fn default() -> Self {
+        Self {
+            particles: 250,
+            resample_threshold: 0.5,
+        }
+    }
+}
+
+impl ParticleFilterConfig {
+    /// Checks the fields: `particles >= 1`, `resample_threshold` in `[0, 1]`.
+    pub fn validate(&self) -> Result<()> {
+        if self.particles == 0 {
+            return Err(Error::invalid(
+                "particles",
+                self.particles,
+                "a particle filter needs at least 1 particle",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.resample_threshold) {
+            return Err(Error::invalid(
+                "resample_threshold",
+                self.resample_threshold,
+                "must lie in [0, 1] (0 = never resample, 1 = always)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A weighted particle belief: states `s_j` with normalised weights `w_j`.
+///
+/// The cumulative weights are cached when the belief is built, so that drawing a state is a binary
+/// search with no allocation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticleBelief<S> {
+    particles: Vec<S>,
+    weights: Vec<f64>,
+    /// Running sums of `weights`; every entry from the last positive weight on is exactly 1.
+    cumulative: Vec<f64>,
+    ess: f64,
+}
+
+impl<S> ParticleBelief<S> {
+    /// A belief with equal weights `1/n` on `states`. An empty set is allowed but carries no
+    /// information: updating it is an error, and drawing from it falls back to the model's initial
+    /// state distribution.
+    pub fn uniform(states: Vec<S>) -> Self {
+        let n = states.len();
+        let w = 1.0 / n.max(1) as f64;
+        let weights = vec![w; n];
+        let mut cumulative: Vec<f64> = (1..=n).map(|j| j as f64 * w).collect();
+        if let Some(last) = cumulative.last_mut() {
+            *last = 1.0;
+        }
+        Self {
+            particles: states,
+            weights,
+            cumulative,
+            ess: n as f64,
+        }
+    }
+
+    /// A belief with the given (unnormalised) weights, which must be finite, non-negative, one
+    /// per state, with a positive sum.
+    pub fn from_weighted(states: Vec<S>, weights: Vec<f64>) -> Result<Self> {
+        if states.is_empty() || weights.len() != states.len() {
+            return Err(Error::invalid(
+                "weights",
+                weights.len(),
+                format!(
+                    "need one weight per particle ({}), and at least one particle",
+                    states.len()
+                ),
+            ));
+        }
+        if let Some(w) = weights.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
+            return Err(Error::invalid(
+                "weights",
+                w,
+                "particle weights must be finite and >= 0",
+            ));
+        }
+        let mut b = Self {
+            particles: states,
+            weights,
+            cumulative: Vec::new(),
+            ess: 0.0,
+        };
+        if !b.normalise() {
+            return Err(Error::invalid(
+                "weights",
+                0,
+                "particle weights must have a positive sum",
+            ));
+        }
+        Ok(b)
+    }
+
+    /// Normalises `weights` in place and rebuilds the cumulative table and the ESS. Returns false
+    /// (leaving the weights untouched) when their sum is not positive and finite.
+    fn normalise(&mut self) -> bool {
+        let sum: f64 = self.weights.iter().sum();
+        if !(sum > 0.0 && sum.is_finite()) {
+            return false;
+        }
+        let inv = 1.0 / sum;
+        let mut acc = 0.0;
+        let mut sq = 0.0;
+        let mut last_positive = 0;
+        self.cumulative.clear();
+        self.cumulative.reserve(self.weights.len());
+        for (j, w) in self.weights.iter_mut().enumerate() {
+            *w *= inv;
+            acc += *w;
+            sq += *w * *w;
+            if *w > 0.0 {
+                last_positive = j;
+            }
+            self.cumulative.push(acc);
+        }
+        // Exactly 1 from the last positive weight on: a draw u in [0, 1) then never runs past the
+        // table and never lands on a trailing zero-weight particle.
+        for c in &mut self.cumulative[last_positive..] {
+            *c = 1.0;
+        }
+        self.ess = 1.0 / sq;
+        true
+    }
+
+    /// The particles `s_j`.
+    pub fn particles(&self) -> &[S] {
+        &self.particles
+    }
+
+    /// The normalised weights `w_j` (summing to 1).
+    pub fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    /// The number of particles.
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// Whether the belief holds no particle.
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+
+    /// The effective sample size `1 / sum_j w_j^2`, in `[1, n]`.
+    pub fn effective_sample_size(&self) -> f64 {
+        self.ess
+    }
+
+    /// Index of the particle selected by `u` in `[0, 1)` (inverse of the cumulative weights).
+    fn index_of(&self, u: f64) -> usize {
+        self.cumulative
+            .partition_point(|&c| c <= u)
+            .min(self.particles.len().saturating_sub(1))
+    }
+
+    /// Draws a particle with probability `w_j` (binary search in the cached cumulative weights; no
+    /// allocation). `None` when the belief is empty.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<&S> {
+        if self.particles.is_empty() {
+            return None;
+        }
+        Some(&self.particles[self.index_of(rng.random::<f64>())])
+    }
+
+    /// `sum_j w_j f(s_j)`.
+    pub fn expectation<F: FnMut(&S) -> f64>(&self, mut f: F) -> f64 {
+        self.particles
+            .iter()
+            .zip(&self.weights)
+            .filter(|(_, w)| **w > 0.0)
+            .map(|(s, w)| w * f(s))
+            .sum()
+    }
+
+    /// Weighted mean `m = sum_j w_j f(s_j)` and covariance `sum_j w_j (f(s_j) - m)(f(s_j) - m)^T`
+    /// (the weighted maximum-likelihood covariance, not the unbiased one) of a feature `f` of the
+    /// state. Two passes over the particles, so `f` is called twice per particle; no allocation.
+    pub fn mean_and_covariance<const N: usize>(
+        &self,
+        f: impl Fn(&S) -> SVector<f64, N>,
+    ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+        let mut mean = SVector::<f64, N>::zeros();
+        for (s, &w) in self.particles.iter().zip(&self.weights) {
+            if w > 0.0 {
+                mean += f(s) * w;
+            }
+        }
+        let mut cov = SMatrix::<f64, N, N>::zeros();
+        for (s, &w) in self.particles.iter().zip(&self.weights) {
+            if w > 0.0 {
+                let d = f(s) - mean;
+                cov += (d * d.transpose()) * w;
+            }
+        }
+        (mean, cov)
+    }
+}
+
+/// A bootstrap (SIR) particle filter for the POMDP `P` (see the module documentation for the
+/// algorithm and the depletion rule).
+#[derive(Debug, Clone)]
+pub struct ParticleFilter<P> {
+    model: P,
+    config: ParticleFilterConfig,
+}
+
+impl<P> ParticleFilter<P> {
+    /// A filter for `model`; fails with [`Error::InvalidParameter`] naming `particles` or
+    /// `resample_threshold` when the configuration is out of range.
+    pub fn new(model: P, config: ParticleFilterConfig) -> Result<Self> {
+        config.validate()?;
+        Ok(Self { model, config })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ParticleFilterConfig {
+        &self.config
+    }
+
+    /// A belief with equal weights on the caller's own samples (same as
+    /// [`ParticleBelief::uniform`]).
+    pub fn belief_from_particles<S>(states: Vec<S>) -> ParticleBelief<S> {
+        ParticleBelief::uniform(states)
+    }
+
+    /// Whether a prior with this ESS over `n` particles is resampled before propagation.
+    fn needs_resampling(&self, ess: f64, n: usize) -> bool {
+        let t = self.config.resample_threshold;
+        t >= 1.0 || ess < t * n as f64
+    }
+}
+
+impl<P: ObservationModel> Updater for ParticleFilter<P> {
+    type Model = P;
+    type Belief = ParticleBelief<P::State>;
+
+    fn model(&self) -> &P {
+        &self.model
+    }
+
+    /// `particles` draws of [`Pomdp::initial_state`], equally weighted.
+    fn initial_belief<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Self::Belief> {
+        let states = (0..self.config.particles)
+            .map(|_| self.model.initial_state(rng))
+            .collect();
+        Ok(ParticleBelief::uniform(states))
+    }
+
+    fn update<R: Rng + ?Sized>(
+        &self,
+        b: &Self::Belief,
+        a: &ActionOf<Self>,
+        o: &ObservationOf<Self>,
+        rng: &mut R,
+    ) -> Result<Update<Self::Belief>> {
+        let n = b.len();
+        if n == 0 {
+            return Err(Error::invalid(
+                "belief",
+                0,
+                "a particle belief needs at least one particle to be updated",
+            ));
+        }
+        let m = &self.model;
+        let mut particles = Vec::with_capacity(n);
+        // First the log prior weights, then (in place) the log posterior weights, finally the
+        // normalised posterior weights.
+        let mut log_w = Vec::with_capacity(n);
+        let mut prior = Vec::with_capacity(n);
+        let mut expected_reward = 0.0;
+        let mut max_lw = f64::NEG_INFINITY;
+
+        let mut add = |s: &P::State, w: f64, rng: &mut R| {
+            let sp = m.transition(s, a, rng);
+            let ll = m.observation_log_likelihood(s, a, &sp, o);
+            expected_reward += w * m.belief_reward(s, a, &sp, o);
+            // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
+            let lw = if ll.is_finite() && w > 0.0 {
+                w.ln() + ll
+            } else {
+                f64::NEG_INFINITY
+            };
+            max_lw = max_lw.max(lw);
+            log_w.push(lw);
+            prior.push(w);
+            particles.push(sp);
+        };
+
+        if self.needs_resampling(b.ess, n) {
+            // Systematic resampling streamed in order: u_j = (u0 + j) / n are sorted, so the
+            // ancestor index only moves forward through the cumulative table.
+            let u0: f64 = rng.random();
+            let w = 1.0 / n as f64;
+            let mut k = 0;
+            for j in 0..n {
+                let u = (u0 + j as f64) * w;
+                while k + 1 < n && b.cumulative[k] <= u {
+                    k += 1;
+                }
+                add(&b.particles[k], w, rng);
+            }
+        } else {
+            for (s, &w) in b.particles.iter().zip(&b.weights) {
+                add(s, w, rng);
+            }
+        }
+
+        if !expected_reward.is_finite() {
+            return Err(Error::Filter {
+                hypothesis: None,
+                message: format!(
+                    "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
+                ),
+            });
+        }
+
+        if max_lw == f64::NEG_INFINITY {
+            // Depletion: keep the propagated particles with their prior weights.
+            let mut belief = ParticleBelief {
+                particles,
+                weights: prior,
+                cumulative: Vec::new(),
+                ess: 0.0,
+            };
+            if !belief.normalise() {
+                return Err(Error::filter("prior particle weights do not sum to 1"));
+            }
+            return Ok(Update {
+                belief,
+                log_marginal_likelihood: DEPLETED_LOG_LIKELIHOOD,
+                expected_reward,
+                recovery: Some(Recovery::ParticleDepletion),
+            });
+        }
+
+        for lw in &mut log_w {
+            *lw = (*lw - max_lw).exp();
+        }
+        // The maximum term is exp(0) = 1, so the sum lies in [1, n].
+        let sum: f64 = log_w.iter().sum();
+        let log_marginal_likelihood = max_lw + sum.ln();
+        let mut belief = ParticleBelief {
+            particles,
+            weights: log_w,
+            cumulative: prior,
+            ess: 0.0,
+        };
+        // Reuses the prior-weight buffer for the cumulative table.
+        belief.normalise();
+        Ok(Update {
+            belief,
+            log_marginal_likelihood,
+            expected_reward,
+            recovery: None,
+        })
+    }
+
+    /// A particle drawn with probability `w_j`; from an empty belief, a draw of the model's
+    /// initial state.
+    fn sample_state<R: Rng + ?Sized>(&self, b: &Self::Belief, rng: &mut R) -> StateOf<Self> {
+        match b.sample(rng) {
+            Some(s) => s.clone(),
+            None => self.model.initial_state(rng),
+        }
+    }
+
+    fn expectation<F: FnMut(&StateOf<Self>) -> f64>(&self, b: &Self::Belief, f: F) -> f64 {
+        b.expectation(f)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniform_belief_tables() {
+        let b = ParticleBelief::uniform(vec![1, 2, 3, 4]);
+        assert_eq!(b.weights(), &[0.25; 4]);
+        assert_eq!(b.cumulative, vec![0.25, 0.5, 0.75, 1.0]);
+        assert_eq!(b.effective_sample_size(), 4.0);
+        assert_eq!(b.index_of(0.0), 0);
+        assert_eq!(b.index_of(0.2499), 0);
+        assert_eq!(b.index_of(0.25), 1);
+        assert_eq!(b.index_of(0.999_999), 3);
+    }
+
+    #[test]
+    fn zero_weight_particles_are_never_selected() {
+        let b = ParticleBelief::from_weighted(vec![0, 1, 2, 3], vec![0.0, 2.0, 0.0, 0.0]).unwrap();
+        assert_eq!(b.weights(), &[0.0, 1.0, 0.0, 0.0]);
+        assert_eq!(b.effective_sample_size(), 1.0);
+        for u in [0.0, 0.3, 0.999_999_999] {
+            assert_eq!(b.index_of(u), 1);
+        }
+    }
+
+    #[test]
+    fn weighted_belief_rejects_bad_weights() {
+        for w in [vec![1.0], vec![-1.0, 1.0], vec![f64::NAN, 1.0], vec![0.0, 0.0]] {
+            let e = ParticleBelief::from_weighted(vec![0, 1], w).unwrap_err();
+            assert!(matches!(e, Error::InvalidParameter { ref field, .. } if field == "weights"));
+        }
+    }
+}
