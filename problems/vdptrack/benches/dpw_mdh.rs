@@ -1,0 +1,84 @@
+//! DPW tree queries per second on the VDPTrack MDH-BMDP: MM-PF with 3 hypotheses x 250 particles,
+//! 1000-query searches from the initial belief, leaf values from `StateRollout(FixedPolicy(1))`
+//! ("always look at object 2"). Criterion's throughput is in tree queries.
+#![allow(missing_docs)]
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use mdh_belief::{ParticleFilter, ParticleFilterConfig, mm_pf};
+use mdh_core::{
+    DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, MdhBmdp, Planner,
+    StateRollout, rng_from_seed,
+};
+use mdh_planner::{Dpw, DpwConfig};
+use std::hint::black_box;
+use std::time::Duration;
+use vdptrack::{PAPER_OOI_MUS, VdpTrack, VdpTrackParams};
+
+const QUERIES: u64 = 1000;
+
+fn bmdp(params: &VdpTrackParams) -> MdhBmdp<ParticleFilter<VdpTrack>> {
+    let models = VdpTrack::hypotheses(params, &PAPER_OOI_MUS).expect("valid params");
+    let rule = DecisionRule::new(0.2, 30).expect("valid rule");
+    let reward =
+        HypothesisReward::new(HypothesisRewardKind::ResolutionTime, 50.0, rule).expect("valid w");
+    mm_pf(
+        models,
+        ParticleFilterConfig::default(),
+        vec![1.0 / 3.0; 3],
+        reward,
+    )
+    .expect("valid")
+}
+
+fn bench_dpw(c: &mut Criterion) {
+    let mut group = c.benchmark_group("dpw_mdh_vdptrack");
+    group
+        .sample_size(10)
+        .warm_up_time(Duration::from_secs(2))
+        .measurement_time(Duration::from_secs(15))
+        .throughput(Throughput::Elements(QUERIES));
+    for (name, params, depth, k_state, alpha_state) in [
+        (
+            "table1_depth20_k10_a0.5",
+            VdpTrackParams::table1(),
+            20,
+            10.0,
+            0.5,
+        ),
+        (
+            "table1_depth20_k4_a0.1",
+            VdpTrackParams::table1(),
+            20,
+            4.0,
+            0.1,
+        ),
+        (
+            "box05_depth20_k4_a0.1",
+            VdpTrackParams::box05(),
+            20,
+            4.0,
+            0.1,
+        ),
+    ] {
+        let mdp = bmdp(&params);
+        let mut rng = rng_from_seed(1);
+        let b = mdp.initial_belief(&mut rng).expect("initial belief");
+        let config = DpwConfig {
+            tree_queries: QUERIES,
+            depth,
+            exploration_constant: 20.0,
+            k_state,
+            alpha_state,
+            ..DpwConfig::default()
+        };
+        let mut planner =
+            Dpw::new(mdp, config, StateRollout(FixedPolicy(1usize))).expect("valid config");
+        group.bench_function(name, |bench| {
+            bench.iter(|| black_box(planner.action(&b, &mut rng).expect("plan")))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_dpw);
+criterion_main!(benches);
