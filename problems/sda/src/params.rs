@@ -106,8 +106,8 @@ impl Default for SdaParams {
                 object("OOI", 400.0, 51.6, 0.0, 0.0),
                 object("SO-1", 420.0, 51.6, 0.0, -4.0),
                 object("SO-2", 380.0, 51.0, 2.0, 5.0),
-                object("SO-3", 550.0, 97.6, 10.0, 30.0),
-                object("SO-4", 800.0, 70.0, -20.0, 60.0),
+                object("SO-3", 410.0, 51.6, -1.0, 9.0),
+                object("SO-4", 390.0, 52.0, 1.0, -9.0),
             ],
             sites: [20.0, 55.0, 90.0]
                 .into_iter()
@@ -125,7 +125,7 @@ impl Default for SdaParams {
             process_noise_psd: 1e-10,
             initial_position_sigma_m: 50.0,
             initial_velocity_sigma_mps: 0.05,
-            hypothesis_ballistic_coefficients: vec![0.022, 1.1, 5.5],
+            hypothesis_ballistic_coefficients: vec![0.022, 0.55, 5.5],
             decision_probability: 0.8,
             decision_deadline_s: 1600.0,
             forces: ForceModel::default(),

@@ -1,0 +1,301 @@
+//! The SDA scenario and POMDP: parameters, sites, visibility, nominal plan, actions, observations,
+//! and the Gaussian model's hooks.
+#![allow(clippy::field_reassign_with_default)]
+
+use mdh_core::{Error, GaussianModel, ObservationModel, Pomdp, rng_from_seed};
+use sda::physics::{semi_major_axis, wrap_pi};
+use sda::{OOI, RadarMeasurement, Sda, SdaAction, SdaObservation, SdaParams, SdaState};
+
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
+fn field_of(e: Error) -> String {
+    match e {
+        Error::InvalidParameter { field, .. } => field,
+        other => panic!("expected InvalidParameter, got {other:?}"),
+    }
+}
+
+#[test]
+fn default_validates_and_bad_fields_are_named() {
+    SdaParams::default().validate().unwrap();
+    let mut p = SdaParams::default();
+    p.range_sigma_m = -1.0;
+    assert_eq!(field_of(p.validate().unwrap_err()), "range_sigma_m");
+    let mut p = SdaParams::default();
+    p.objects[2].altitude_km = f64::NAN;
+    assert_eq!(
+        field_of(p.validate().unwrap_err()),
+        "objects[2].altitude_km"
+    );
+    let mut p = SdaParams::default();
+    p.max_substep_s = 120.0;
+    assert_eq!(field_of(p.validate().unwrap_err()), "max_substep_s");
+    let mut p = SdaParams::default();
+    p.hypothesis_ballistic_coefficients = vec![0.022, -1.0];
+    assert_eq!(
+        field_of(Sda::hypotheses(&p).unwrap_err()),
+        "hypothesis_ballistic_coefficients[1]"
+    );
+    assert_eq!(
+        field_of(Sda::new(SdaParams::default(), f64::INFINITY).unwrap_err()),
+        "ooi_ballistic_coefficient"
+    );
+    assert_eq!(SdaParams::default().deadline_step(), 26);
+}
+
+#[test]
+fn sites_lie_under_the_ground_track_at_the_requested_arguments_of_latitude() {
+    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    let inc = 51.6 * DEG;
+    for (site, u) in sda.sites().iter().zip([20.0, 55.0, 90.0]) {
+        // spherical trigonometry of the ground track: sin(lat) = sin(i) sin(u)
+        let lat = (inc.sin() * (u * DEG).sin()).asin();
+        assert!((site.latitude - lat).abs() < 0.05 * DEG, "u={u}");
+    }
+    // the OOI passes close to the zenith of every site: max elevation over its window > 75 deg
+    for j in 0..3 {
+        let (a, b) = sda.visibility_windows(OOI, j)[0];
+        let max_el = (a..=b)
+            .map(|k| sda.topocentric(&pos_state(&sda, k), k, j).elevation)
+            .fold(0.0, f64::max);
+        assert!(max_el > 75.0 * DEG, "sensor {j}: {}", max_el / DEG);
+        // and every site sees the OOI before tau
+        assert!((a as f64) * 60.0 <= 1600.0);
+    }
+}
+
+fn pos_state(sda: &Sda, k: usize) -> sda::OrbitState {
+    let p = sda.nominal_position(OOI, k);
+    sda::OrbitState::new(p[0], p[1], p[2], 0.0, 0.0, 0.0)
+}
+
+#[test]
+fn catalogue_objects_are_visible_and_compete_with_the_ooi() {
+    let p = SdaParams::default();
+    let sda = Sda::new(p.clone(), 0.022).unwrap();
+    for o in 0..p.objects.len() {
+        let steps = (1..=p.horizon_steps)
+            .filter(|&k| (0..3).any(|j| sda.nominally_visible(k, j, o)))
+            .count();
+        assert!(steps >= 10, "object {o} visible in only {steps} steps");
+    }
+    let competitors = (1..p.objects.len())
+        .filter(|&o| {
+            (1..=p.horizon_steps).any(|k| {
+                (0..3).any(|j| sda.nominally_visible(k, j, o) && sda.nominally_visible(k, j, OOI))
+            })
+        })
+        .count();
+    assert!(competitors >= 2);
+}
+
+#[test]
+fn nominal_plan_is_greedy_max_min_over_visible_objects() {
+    let p = SdaParams::default();
+    let sda = Sda::new(p.clone(), 0.022).unwrap();
+    let plan = sda.nominal_plan();
+    assert_eq!(plan.len(), p.horizon_steps);
+    let mut counts = vec![0usize; p.objects.len()];
+    for (t, step) in plan.iter().enumerate() {
+        for (j, slot) in step.iter().enumerate() {
+            let visible: Vec<usize> = (0..p.objects.len())
+                .filter(|&o| sda.nominally_visible(t + 1, j, o))
+                .collect();
+            match slot {
+                None => assert!(visible.is_empty()),
+                Some(o) => {
+                    assert!(visible.contains(o));
+                    let best = visible.iter().min_by_key(|&&v| (counts[v], v)).unwrap();
+                    assert_eq!(o, best, "step {t} sensor {j}");
+                    counts[*o] += 1;
+                }
+            }
+        }
+    }
+    // the OOI is observed by the plan, but in fewer than half of the steps it is visible
+    let visible_ooi = (1..=p.horizon_steps)
+        .flat_map(|k| (0..3).map(move |j| (k, j)))
+        .filter(|&(k, j)| sda.nominally_visible(k, j, OOI))
+        .count();
+    assert!(counts[OOI] > 0 && 2 * counts[OOI] < visible_ooi);
+    // deterministic: the same plan twice
+    assert_eq!(Sda::new(p, 1.0).unwrap().nominal_plan(), plan);
+}
+
+#[test]
+fn plan_changes_and_base_reward() {
+    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    let mut rng = rng_from_seed(1);
+    let s0 = sda.initial_state(&mut rng);
+    let actions = sda.actions().as_slice().unwrap().to_vec();
+    assert_eq!(actions.len(), 4);
+    let mut changes = 0;
+    for t in 0..60 {
+        let s = SdaState { x: s0.x, t };
+        for a in &actions {
+            let c = sda.changes_plan(t, a);
+            let expected = match a {
+                SdaAction::Nominal => false,
+                SdaAction::Retask(j) => sda.nominal_plan()[t][*j] != Some(OOI),
+            };
+            assert_eq!(c, expected);
+            let tr = sda.step(&s, a, &mut rng);
+            assert_eq!(tr.reward, if c { -1.0 } else { 0.0 });
+            changes += c as usize;
+        }
+    }
+    // some re-taskings are free (the plan already looks at the OOI), most are not
+    assert!(changes > 100 && changes < 180, "{changes}");
+    assert!(!sda.changes_plan(60, &SdaAction::Retask(0)));
+    assert!(!sda.changes_plan(3, &SdaAction::Retask(7)));
+}
+
+#[test]
+fn observations_follow_the_tasking_and_have_the_stated_noise() {
+    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    let mut rng = rng_from_seed(7);
+    let s0 = sda.initial_state(&mut rng);
+    // walk the nominal trajectory; at each step re-task every sensor in turn
+    let mut s = s0;
+    let (mut n, mut sum, mut sum2) = (0usize, [0.0; 3], [0.0; 3]);
+    for _ in 0..30 {
+        let next = sda.mean_transition(&s, &SdaAction::Nominal);
+        for j in 0..3 {
+            let a = SdaAction::Retask(j);
+            let truth = sda.topocentric(&next.x, next.t, j);
+            let visible = truth.elevation >= 10.0 * DEG;
+            for _ in 0..20 {
+                let o = sda.observation(&s, &a, &next, &mut rng);
+                let has_j = o.iter().any(|(sj, _)| sj == j);
+                assert_eq!(has_j, visible);
+                for (sj, z) in o.iter() {
+                    // every block comes from a sensor tasked to the OOI
+                    assert!(sj == j || sda.nominal_plan()[s.t][sj] == Some(OOI));
+                    if sj == j {
+                        let h = RadarMeasurement::new(truth.range, truth.azimuth, truth.elevation);
+                        let r = sda.measurement_residual(&z, &h);
+                        for c in 0..3 {
+                            sum[c] += r[c];
+                            sum2[c] += r[c] * r[c];
+                        }
+                        n += 1;
+                    }
+                }
+            }
+        }
+        s = next;
+    }
+    assert!(n > 300, "{n}");
+    let sig = [10.0, 0.01 * DEG, 0.01 * DEG];
+    for c in 0..3 {
+        let mean = sum[c] / n as f64;
+        let sd = (sum2[c] / n as f64 - mean * mean).sqrt();
+        assert!(
+            mean.abs() < 4.0 * sig[c] / (n as f64).sqrt(),
+            "component {c} bias"
+        );
+        assert!(
+            (sd / sig[c] - 1.0).abs() < 0.1,
+            "component {c} sd ratio {}",
+            sd / sig[c]
+        );
+    }
+}
+
+#[test]
+fn gaussian_model_hooks_are_consistent() {
+    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    let (mean, cov) = sda.initial_gaussian();
+    assert_eq!(mean, sda.initial_mean());
+    assert!((cov[(0, 0)] - 2500.0).abs() < 1e-9 && (cov[(4, 4)] - 0.0025).abs() < 1e-12);
+    // measurement function = noise-free observation
+    let ctx = sda.initial_context();
+    let next = sda.mean_transition(&ctx, &SdaAction::Retask(0));
+    let mut o = SdaObservation::empty();
+    o.push(0, RadarMeasurement::zeros()).unwrap();
+    let h = sda.measurement_function(&next, &SdaAction::Retask(0), &o, 0);
+    let t = sda.topocentric(&next.x, next.t, 0);
+    assert_eq!(h, RadarMeasurement::new(t.range, t.azimuth, t.elevation));
+    assert_eq!(sda.measurement_count(&SdaAction::Nominal, &o), 1);
+    // the azimuth residual wraps
+    let z = RadarMeasurement::new(1.0, 0.01, 0.2);
+    let zh = RadarMeasurement::new(1.0, std::f64::consts::TAU - 0.01, 0.2);
+    assert!((sda.measurement_residual(&z, &zh)[1] - 0.02).abs() < 1e-12);
+    // the measurement mean of points straddling north is near north, not south
+    let pts = [
+        RadarMeasurement::new(1.0, 0.001, 0.5),
+        RadarMeasurement::new(3.0, std::f64::consts::TAU - 0.003, 0.7),
+    ];
+    let m = sda.measurement_mean(&pts, &[0.5, 0.5]);
+    assert!((m[0] - 2.0).abs() < 1e-12 && (m[2] - 0.6).abs() < 1e-12);
+    assert!(wrap_pi(m[1] + 0.001).abs() < 1e-12, "{}", m[1]);
+    // Q is the white-acceleration discretisation: symmetric, positive semi-definite, q dt on velocity
+    let q = sda.process_noise(&ctx, &SdaAction::Nominal);
+    assert!((q - q.transpose()).norm() == 0.0);
+    assert!((q[(3, 3)] - 1e-10 * 60.0).abs() < 1e-20);
+    assert!(q.symmetric_eigenvalues().iter().all(|&e| e >= -1e-20));
+}
+
+#[test]
+fn likelihood_prefers_the_true_state() {
+    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    let mut rng = rng_from_seed(3);
+    let s = SdaState {
+        x: sda.initial_mean(),
+        t: 0,
+    };
+    let a = SdaAction::Retask(0);
+    let mut s = sda.mean_transition(&s, &a);
+    s = sda.mean_transition(&s, &a);
+    s = sda.mean_transition(&s, &a);
+    let next = sda.transition(&s, &a, &mut rng);
+    let el = sda.topocentric(&next.x, next.t, 0).elevation / DEG;
+    assert!(el > 20.0, "{el}");
+    let o = sda.observation(&s, &a, &next, &mut rng);
+    assert_eq!(o.len(), 1);
+    let ll_true = sda.observation_log_likelihood(&s, &a, &next, &o);
+    let mut off = next.clone();
+    off.x[0] += 200.0;
+    let ll_off = sda.observation_log_likelihood(&s, &a, &off, &o);
+    assert!(ll_true.is_finite() && ll_true > ll_off + 10.0);
+    assert_eq!(
+        sda.observation_log_likelihood(&s, &a, &next, &SdaObservation::empty()),
+        0.0
+    );
+}
+
+#[test]
+fn hypotheses_share_the_plan_and_differ_in_drag() {
+    let p = SdaParams::default();
+    let hyps = Sda::hypotheses(&p).unwrap();
+    assert_eq!(hyps.len(), 3);
+    let mut a_end = Vec::new();
+    for (h, &b) in hyps.iter().zip(&p.hypothesis_ballistic_coefficients) {
+        assert_eq!(h.ooi_ballistic_coefficient(), b);
+        assert_eq!(h.nominal_plan(), hyps[0].nominal_plan());
+        let mut x = h.initial_mean();
+        for _ in 0..26 {
+            x = h.propagate_step(&x);
+        }
+        a_end.push(semi_major_axis(&x));
+    }
+    // more drag, lower orbit
+    assert!(a_end[0] > a_end[1] && a_end[1] > a_end[2]);
+    // terminal at the horizon
+    let s = SdaState {
+        x: hyps[0].initial_mean(),
+        t: 60,
+    };
+    assert!(hyps[0].is_terminal(&s));
+}
+
+#[cfg(feature = "serde")]
+#[test]
+fn params_round_trip_through_json_and_reject_unknown_fields() {
+    let p = SdaParams::default();
+    let json = serde_json::to_string(&p).unwrap();
+    let back: SdaParams = serde_json::from_str(&json).unwrap();
+    assert_eq!(back, p);
+    let bad = json.replacen("\"range_sigma_m\"", "\"range_sigma\"", 1);
+    assert!(serde_json::from_str::<SdaParams>(&bad).is_err());
+}
