@@ -1,0 +1,390 @@
+//! Hand-written SVG plots of an experiment (no font or system library needed):
+//!
+//! 1. `decision.svg`: per sweep point, the probability of the true hypothesis and of the others
+//!    at decision time (mean and SEM), the `1 - eps` threshold, and the success rates in time and
+//!    late (the paper's Fig. 2 a, b, d, e);
+//! 2. `true_probability.svg`: mean `b_H[true]` against time, one line per sweep point (Fig. 2 c, f);
+//! 3. `traces-P.svg`: every run's `b_H` traces at sweep point `P`, the true hypothesis against the
+//!    others (Fig. 3);
+//! 4. `tradeoff.svg`: base reward against success in time, one point per sweep point: how a user
+//!    picks `w`.
+
+use crate::config::Spec;
+use crate::results::{MeanSem, SummaryRow};
+use crate::runner::RunRecord;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+const COLORS: &[&str] = &[
+    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+    "#bcbd22", "#17becf",
+];
+
+/// A plot area with linear axes, writing SVG elements into a string.
+struct Chart {
+    svg: String,
+    w: f64,
+    h: f64,
+    left: f64,
+    right: f64,
+    top: f64,
+    bottom: f64,
+    x: (f64, f64),
+    y: (f64, f64),
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// About five round tick values covering `[lo, hi]`.
+fn ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let span = (hi - lo).abs().max(1e-12);
+    let raw = span / 5.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| span / s <= 6.0)
+        .unwrap_or(10.0 * mag);
+    let mut v = (lo / step).ceil() * step;
+    let mut out = Vec::new();
+    while v <= hi + 1e-9 * span {
+        out.push(if v.abs() < 1e-12 * span { 0.0 } else { v });
+        v += step;
+    }
+    out
+}
+
+fn fmt_tick(v: f64) -> String {
+    if v.fract().abs() < 1e-9 {
+        format!("{v:.0}")
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
+}
+
+impl Chart {
+    fn new(title: &str, xlabel: &str, ylabel: &str, x: (f64, f64), y: (f64, f64)) -> Self {
+        let pad = |(a, b): (f64, f64)| if (b - a).abs() < 1e-12 { (a - 1.0, b + 1.0) } else { (a, b) };
+        let mut c = Self {
+            svg: String::new(),
+            w: 720.0,
+            h: 440.0,
+            left: 70.0,
+            right: 180.0,
+            top: 40.0,
+            bottom: 55.0,
+            x: pad(x),
+            y: pad(y),
+        };
+        let _ = write!(
+            c.svg,
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" \
+             font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n\
+             <text x=\"{tx}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{title}</text>\n",
+            w = c.w,
+            h = c.h,
+            tx = c.left + c.pw() / 2.0,
+            title = esc(title)
+        );
+        let (x0, y0, x1, y1) = (c.left, c.top + c.ph(), c.left + c.pw(), c.top);
+        let _ = writeln!(
+            c.svg,
+            "<rect x=\"{x0}\" y=\"{y1}\" width=\"{}\" height=\"{}\" fill=\"none\" stroke=\"black\"/>",
+            c.pw(),
+            c.ph()
+        );
+        for t in ticks(c.x.0, c.x.1) {
+            let px = c.px(t);
+            let _ = writeln!(
+                c.svg,
+                "<line x1=\"{px}\" y1=\"{y0}\" x2=\"{px}\" y2=\"{}\" stroke=\"black\"/><text x=\"{px}\" y=\"{}\" text-anchor=\"middle\">{}</text>",
+                y0 + 5.0,
+                y0 + 18.0,
+                fmt_tick(t)
+            );
+        }
+        for t in ticks(c.y.0, c.y.1) {
+            let py = c.py(t);
+            let _ = writeln!(
+                c.svg,
+                "<line x1=\"{}\" y1=\"{py}\" x2=\"{x0}\" y2=\"{py}\" stroke=\"black\"/><line x1=\"{x0}\" y1=\"{py}\" x2=\"{x1}\" y2=\"{py}\" stroke=\"#eee\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">{}</text>",
+                x0 - 5.0,
+                x0 - 8.0,
+                py + 4.0,
+                fmt_tick(t)
+            );
+        }
+        let _ = writeln!(
+            c.svg,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{}</text>\n<text transform=\"translate(18 {}) rotate(-90)\" text-anchor=\"middle\">{}</text>",
+            c.left + c.pw() / 2.0,
+            c.h - 12.0,
+            esc(xlabel),
+            c.top + c.ph() / 2.0,
+            esc(ylabel)
+        );
+        c
+    }
+    fn pw(&self) -> f64 {
+        self.w - self.left - self.right
+    }
+    fn ph(&self) -> f64 {
+        self.h - self.top - self.bottom
+    }
+    fn px(&self, x: f64) -> f64 {
+        self.left + (x - self.x.0) / (self.x.1 - self.x.0) * self.pw()
+    }
+    fn py(&self, y: f64) -> f64 {
+        self.top + self.ph() - (y - self.y.0) / (self.y.1 - self.y.0) * self.ph()
+    }
+    fn polyline(&mut self, pts: &[(f64, f64)], color: &str, width: f64, opacity: f64, dash: bool) {
+        let mut d = String::new();
+        for (x, y) in pts {
+            let _ = write!(d, "{:.2},{:.2} ", self.px(*x), self.py(*y));
+        }
+        let _ = writeln!(
+            self.svg,
+            "<polyline points=\"{d}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"{width}\" stroke-opacity=\"{opacity}\"{}/>",
+            if dash { " stroke-dasharray=\"6 4\"" } else { "" }
+        );
+    }
+    fn bar(&mut self, x0: f64, x1: f64, y: f64, color: &str) {
+        let (a, b) = (self.px(x0), self.px(x1));
+        let (top, base) = (self.py(y.max(self.y.0)), self.py(self.y.0.max(0.0)));
+        let _ = writeln!(
+            self.svg,
+            "<rect x=\"{a:.2}\" y=\"{:.2}\" width=\"{:.2}\" height=\"{:.2}\" fill=\"{color}\"/>",
+            top.min(base),
+            b - a,
+            (base - top).abs()
+        );
+    }
+    fn error_bar(&mut self, x: f64, m: &MeanSem) {
+        let (px, lo, hi) = (self.px(x), self.py(m.mean - m.sem), self.py(m.mean + m.sem));
+        let _ = writeln!(
+            self.svg,
+            "<line x1=\"{px:.2}\" y1=\"{lo:.2}\" x2=\"{px:.2}\" y2=\"{hi:.2}\" stroke=\"black\"/>\
+             <line x1=\"{:.2}\" y1=\"{lo:.2}\" x2=\"{:.2}\" y2=\"{lo:.2}\" stroke=\"black\"/>\
+             <line x1=\"{:.2}\" y1=\"{hi:.2}\" x2=\"{:.2}\" y2=\"{hi:.2}\" stroke=\"black\"/>",
+            px - 3.0,
+            px + 3.0,
+            px - 3.0,
+            px + 3.0
+        );
+    }
+    fn point(&mut self, x: f64, y: f64, color: &str, label: &str) {
+        let (px, py) = (self.px(x), self.py(y));
+        let _ = writeln!(
+            self.svg,
+            "<circle cx=\"{px:.2}\" cy=\"{py:.2}\" r=\"5\" fill=\"{color}\"/><text x=\"{:.2}\" y=\"{:.2}\">{}</text>",
+            px + 7.0,
+            py - 7.0,
+            esc(label)
+        );
+    }
+    fn text_at(&mut self, x: f64, y: f64, s: &str, anchor: &str) {
+        let _ = writeln!(
+            self.svg,
+            "<text x=\"{:.2}\" y=\"{:.2}\" text-anchor=\"{anchor}\" font-size=\"11\">{}</text>",
+            self.px(x),
+            self.py(y),
+            esc(s)
+        );
+    }
+    fn legend(&mut self, items: &[(String, &str)]) {
+        let x = self.w - self.right + 12.0;
+        for (i, (name, color)) in items.iter().enumerate() {
+            let y = self.top + 10.0 + 18.0 * i as f64;
+            let _ = writeln!(
+                self.svg,
+                "<rect x=\"{x}\" y=\"{}\" width=\"12\" height=\"12\" fill=\"{color}\"/><text x=\"{}\" y=\"{}\">{}</text>",
+                y - 10.0,
+                x + 18.0,
+                y,
+                esc(name)
+            );
+        }
+    }
+    fn finish(mut self) -> String {
+        self.svg.push_str("</svg>\n");
+        self.svg
+    }
+}
+
+fn true_prob(r: &RunRecord, probs: &[f64]) -> f64 {
+    probs.get(r.metrics.true_hypothesis).copied().unwrap_or(0.0)
+}
+
+/// Plot 1: probabilities at decision time and success rates, per sweep point.
+pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) -> String {
+    let n = rows.len() as f64;
+    let mut c = Chart::new(
+        &format!("{}: hypothesis probabilities at decision, success rates", spec.config.name),
+        "sweep point",
+        "probability / success rate",
+        (-0.5, n - 0.5),
+        (0.0, 1.0),
+    );
+    let items = ["P(true) at decision", "P(others) at decision", "success in time", "success late"];
+    for (k, row) in rows.iter().enumerate() {
+        let rs: Vec<_> = records.iter().filter(|r| r.point == row.point).collect();
+        let pt: Vec<f64> = rs
+            .iter()
+            .filter_map(|r| r.metrics.probs_at_decision.as_ref().map(|p| true_prob(r, p)))
+            .collect();
+        let po: Vec<f64> = rs
+            .iter()
+            .filter_map(|r| r.metrics.probs_at_decision.as_ref().map(|p| 1.0 - true_prob(r, p)))
+            .collect();
+        let vals = [
+            MeanSem::of(&pt),
+            MeanSem::of(&po),
+            MeanSem { mean: row.success_in_time_pct / 100.0, sem: 0.0, n: 0 },
+            MeanSem { mean: row.success_late_pct / 100.0, sem: 0.0, n: 0 },
+        ];
+        let x = k as f64;
+        for (j, v) in vals.iter().enumerate() {
+            let x0 = x - 0.4 + 0.2 * j as f64;
+            c.bar(x0 + 0.02, x0 + 0.18, v.mean, COLORS[j]);
+            if j < 2 && v.n > 1 {
+                c.error_bar(x0 + 0.1, v);
+            }
+        }
+        c.text_at(x, -0.0 + 0.02, &row.label, "middle");
+    }
+    let th = spec.rule.threshold();
+    c.polyline(&[(-0.5, th), (n - 0.5, th)], "black", 1.5, 1.0, true);
+    c.text_at(n - 0.5, th + 0.015, &format!("1 - eps = {th}"), "end");
+    let legend: Vec<(String, &str)> = items.iter().zip(COLORS).map(|(s, c)| (s.to_string(), *c)).collect();
+    c.legend(&legend);
+    c.finish()
+}
+
+/// The mean `b_H[true]` at each step `0..=max_t` of the runs of one point (the prior at 0; a run
+/// that ended early keeps its last value).
+pub fn mean_true_probability(spec: &Spec, records: &[RunRecord], point: usize) -> Vec<f64> {
+    let rs: Vec<_> = records.iter().filter(|r| r.point == point && !r.trace.is_empty()).collect();
+    let len = rs.iter().map(|r| r.trace.len()).max().unwrap_or(0);
+    (0..=len)
+        .map(|t| {
+            let s: f64 = rs
+                .iter()
+                .map(|r| {
+                    if t == 0 {
+                        spec.prior[r.metrics.true_hypothesis]
+                    } else {
+                        let step = &r.trace[(t - 1).min(r.trace.len() - 1)];
+                        true_prob(r, &step.hypothesis_probs)
+                    }
+                })
+                .sum();
+            if rs.is_empty() { 0.0 } else { s / rs.len() as f64 }
+        })
+        .collect()
+}
+
+/// Plot 2: mean probability of the true hypothesis against time, one line per sweep point.
+pub fn true_probability_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) -> String {
+    let lines: Vec<Vec<f64>> = rows.iter().map(|r| mean_true_probability(spec, records, r.point)).collect();
+    let tmax = lines.iter().map(|l| l.len().saturating_sub(1)).max().unwrap_or(1) as f64;
+    let mut c = Chart::new(
+        &format!("{}: mean probability of the true hypothesis", spec.config.name),
+        "step t",
+        "mean b_H[true]",
+        (0.0, tmax.max(1.0)),
+        (0.0, 1.0),
+    );
+    let th = spec.rule.threshold();
+    c.polyline(&[(0.0, th), (tmax, th)], "black", 1.0, 1.0, true);
+    let tau = spec.rule.tau() as f64;
+    if tau <= tmax {
+        c.polyline(&[(tau, 0.0), (tau, 1.0)], "#888", 1.0, 1.0, true);
+        c.text_at(tau, 0.03, "tau", "start");
+    }
+    let mut legend = Vec::new();
+    for (k, (row, l)) in rows.iter().zip(&lines).enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        let pts: Vec<(f64, f64)> = l.iter().enumerate().map(|(t, p)| (t as f64, *p)).collect();
+        c.polyline(&pts, color, 2.0, 1.0, false);
+        legend.push((row.label.clone(), color));
+    }
+    c.legend(&legend);
+    c.finish()
+}
+
+/// Plot 3: every run's `b_H` traces at one sweep point, true hypothesis (blue) against the others
+/// (red).
+pub fn traces_plot(spec: &Spec, row: &SummaryRow, records: &[RunRecord]) -> String {
+    let rs: Vec<_> = records.iter().filter(|r| r.point == row.point && !r.trace.is_empty()).collect();
+    let tmax = rs.iter().map(|r| r.trace.len()).max().unwrap_or(1) as f64;
+    let mut c = Chart::new(
+        &format!("{}: b_H traces, {}", spec.config.name, row.label),
+        "step t",
+        "b_H",
+        (0.0, tmax),
+        (0.0, 1.0),
+    );
+    for r in &rs {
+        for h in 0..spec.hypotheses {
+            let mut pts = vec![(0.0, spec.prior[h])];
+            pts.extend(r.trace.iter().enumerate().map(|(t, s)| ((t + 1) as f64, s.hypothesis_probs[h])));
+            let (color, op) = if h == r.metrics.true_hypothesis { (COLORS[0], 0.6) } else { (COLORS[1], 0.3) };
+            c.polyline(&pts, color, 1.0, op, false);
+        }
+    }
+    let th = spec.rule.threshold();
+    c.polyline(&[(0.0, th), (tmax, th)], "black", 1.0, 1.0, true);
+    c.legend(&[("true hypothesis".into(), COLORS[0]), ("other hypotheses".into(), COLORS[1])]);
+    c.finish()
+}
+
+/// Plot 4: base reward (mean, SEM) against success in time, one point per sweep point.
+pub fn tradeoff_plot(spec: &Spec, rows: &[SummaryRow]) -> String {
+    let lo = rows.iter().map(|r| r.base_reward.mean - r.base_reward.sem).fold(f64::INFINITY, f64::min);
+    let hi = rows.iter().map(|r| r.base_reward.mean + r.base_reward.sem).fold(f64::NEG_INFINITY, f64::max);
+    let pad = 0.1 * (hi - lo).max(1e-6);
+    let mut c = Chart::new(
+        &format!("{}: base reward against success in time", spec.config.name),
+        "success in time %",
+        "discounted base reward",
+        (0.0, 100.0),
+        (lo - pad, hi + pad),
+    );
+    let mut legend = Vec::new();
+    for (k, r) in rows.iter().enumerate() {
+        let color = COLORS[k % COLORS.len()];
+        c.error_bar(r.success_in_time_pct, &r.base_reward);
+        c.point(r.success_in_time_pct, r.base_reward.mean, color, &r.label);
+        legend.push((r.label.clone(), color));
+    }
+    c.legend(&legend);
+    c.finish()
+}
+
+/// Writes all plots into `folder` and returns their paths.
+pub fn write_plots(
+    folder: &Path,
+    spec: &Spec,
+    rows: &[SummaryRow],
+    records: &[RunRecord],
+) -> Result<Vec<PathBuf>, crate::SimError> {
+    let mut out = vec![
+        (folder.join("decision.svg"), decision_plot(spec, rows, records)),
+        (folder.join("tradeoff.svg"), tradeoff_plot(spec, rows)),
+    ];
+    if records.iter().any(|r| !r.trace.is_empty()) {
+        out.push((folder.join("true_probability.svg"), true_probability_plot(spec, rows, records)));
+        for row in rows {
+            out.push((folder.join(format!("traces-{}.svg", row.point)), traces_plot(spec, row, records)));
+        }
+    }
+    let mut paths = Vec::new();
+    for (p, svg) in out {
+        std::fs::write(&p, svg).map_err(|e| crate::SimError::io(&p, e))?;
+        paths.push(p);
+    }
+    Ok(paths)
+}
