@@ -14,8 +14,13 @@
 //!   progressive widening (default: the model's `sample_action`).
 
 mod dpw;
+mod pomcpow;
 
 pub use dpw::{ActionGenerator, Dpw, DpwConfig, NodeInfo, SampleAction};
+pub use pomcpow::{
+    BeliefView, FoRollout, MaxUcb, ParticleSet, Pomcpow, PomcpowActionGenerator, PomcpowConfig,
+    SampleStateAction, StateEstimate,
+};
 
 /// Index meaning "no node" in the arenas' linked lists.
 pub(crate) const NONE: u32 = u32::MAX;

@@ -1,0 +1,1130 @@
+//! POMCPOW (Sunberg & Kochenderfer 2018; POMCPOW.jl) for POMDPs with continuous observations.
+//!
+//! Action and observation progressive widening; each observation node holds a belief made of
+//! weighted `(state, reward)` samples, weighted by the likelihood of the node's observation, and
+//! simulations continue from a sample drawn by cumulative weight.
+
+use crate::dpw::best_by_q;
+use crate::{NONE, NodeInfo, check_alpha, check_finite_min, check_positive};
+use mdh_core::{
+    ActionStats, Actions, ConstantValue, Error, ObservationModel, PlanInfo, Planner, Pomdp, Result,
+    RolloutPolicy, rollout,
+};
+use rand::{Rng, RngExt};
+use std::time::{Duration, Instant};
+
+/// The MaxUCB criterion `v + c sqrt(ln N / n)` (POMCPOW.jl's `MaxUCB(c)`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MaxUcb {
+    /// Exploration constant `c`.
+    pub c: f64,
+}
+
+/// POMCPOW options, named and defaulted as in POMCPOW.jl's `POMCPOWSolver` (repeated actions and
+/// observations are not merged: `check_repeat_act = check_repeat_obs = false`, the setting for
+/// continuous spaces).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PomcpowConfig {
+    /// Tree queries per planning call. Default 1000.
+    pub tree_queries: u64,
+    /// Optional wall-clock budget per planning call. Default none.
+    pub max_time: Option<Duration>,
+    /// Depth cap. Default unbounded (the `eps` rule then decides).
+    pub max_depth: usize,
+    /// The search depth is also capped at the smallest `d` with `gamma^d < eps`. Default 0.01.
+    pub eps: f64,
+    /// Action selection criterion. Default `MaxUCB(1.0)`.
+    pub criterion: MaxUcb,
+    /// Action widening: a new action when `actions <= k_action N^alpha_action`. Default 10.
+    pub k_action: f64,
+    /// Action widening exponent. Default 0.5.
+    pub alpha_action: f64,
+    /// Observation widening: a new observation node when
+    /// `children <= k_observation n^alpha_observation`. Default 10.
+    pub k_observation: f64,
+    /// Observation widening exponent. Default 0.5.
+    pub alpha_observation: f64,
+    /// Progressive widening on actions (default true); when false every action of a finite set
+    /// is added at a node's first visit.
+    pub enable_action_pw: bool,
+    /// Initial value of a new action node. Default 0.
+    pub init_v: f64,
+    /// Initial visit count of a new action node. Default 0.
+    pub init_n: u64,
+}
+
+impl Default for PomcpowConfig {
+    fn default() -> Self {
+        Self {
+            tree_queries: 1000,
+            max_time: None,
+            max_depth: usize::MAX,
+            eps: 0.01,
+            criterion: MaxUcb { c: 1.0 },
+            k_action: 10.0,
+            alpha_action: 0.5,
+            k_observation: 10.0,
+            alpha_observation: 0.5,
+            enable_action_pw: true,
+            init_v: 0.0,
+            init_n: 0,
+        }
+    }
+}
+
+impl PomcpowConfig {
+    /// Checks every option; the error names the offending field.
+    pub fn validate(&self) -> Result<()> {
+        if self.tree_queries == 0 {
+            return Err(Error::invalid("tree_queries", 0, "must be at least 1"));
+        }
+        if self.tree_queries >= u64::from(u32::MAX / 4) {
+            return Err(Error::invalid(
+                "tree_queries",
+                self.tree_queries,
+                "must be below 2^30 (node ids are 32-bit); use max_time for long searches",
+            ));
+        }
+        if let Some(t) = self.max_time
+            && t.is_zero()
+        {
+            return Err(Error::invalid(
+                "max_time",
+                format!("{t:?}"),
+                "must be positive (or none)",
+            ));
+        }
+        if self.max_depth == 0 {
+            return Err(Error::invalid("max_depth", 0, "must be at least 1"));
+        }
+        if !(self.eps > 0.0 && self.eps < 1.0) {
+            return Err(Error::invalid("eps", self.eps, "must lie in (0, 1)"));
+        }
+        check_finite_min("criterion.c", self.criterion.c, 0.0)?;
+        check_positive("k_action", self.k_action)?;
+        check_alpha("alpha_action", self.alpha_action)?;
+        check_positive("k_observation", self.k_observation)?;
+        check_alpha("alpha_observation", self.alpha_observation)?;
+        if !self.init_v.is_finite() {
+            return Err(Error::invalid("init_v", self.init_v, "must be finite"));
+        }
+        Ok(())
+    }
+}
+
+/// A weighted particle set: the root belief POMCPOW plans from (e.g. a copy of the real belief's
+/// particles). Root states are drawn by cumulative weight.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParticleSet<S> {
+    states: Vec<S>,
+    /// Cumulative weights (empty for equal weights).
+    cumulative: Vec<f64>,
+}
+
+impl<S> ParticleSet<S> {
+    /// Equally weighted particles (at least one).
+    pub fn uniform(states: Vec<S>) -> Result<Self> {
+        if states.is_empty() {
+            return Err(Error::invalid(
+                "particles",
+                "[]",
+                "need at least one particle",
+            ));
+        }
+        Ok(Self {
+            states,
+            cumulative: Vec::new(),
+        })
+    }
+
+    /// Weighted particles: one finite, non-negative weight per state, with a positive sum.
+    pub fn weighted(states: Vec<S>, weights: &[f64]) -> Result<Self> {
+        if states.is_empty() {
+            return Err(Error::invalid(
+                "particles",
+                "[]",
+                "need at least one particle",
+            ));
+        }
+        if weights.len() != states.len() {
+            return Err(Error::invalid(
+                "weights",
+                weights.len(),
+                format!("need one weight per particle ({})", states.len()),
+            ));
+        }
+        let mut cumulative = Vec::with_capacity(weights.len());
+        let mut acc = 0.0;
+        for &w in weights {
+            if !(w.is_finite() && w >= 0.0) {
+                return Err(Error::invalid("weights", w, "must be finite and >= 0"));
+            }
+            acc += w;
+            cumulative.push(acc);
+        }
+        if acc <= 0.0 {
+            return Err(Error::invalid("weights", acc, "must have a positive sum"));
+        }
+        Ok(Self { states, cumulative })
+    }
+
+    /// The particles.
+    pub fn states(&self) -> &[S] {
+        &self.states
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+
+    /// Always false (a particle set is never empty).
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+
+    /// The (unnormalised) weight of particle `i`.
+    pub fn weight(&self, i: usize) -> f64 {
+        if self.cumulative.is_empty() {
+            1.0
+        } else if i == 0 {
+            self.cumulative[0]
+        } else {
+            self.cumulative[i] - self.cumulative[i - 1]
+        }
+    }
+
+    /// Draws a particle by weight.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> &S {
+        if self.cumulative.is_empty() {
+            return &self.states[rng.random_range(0..self.states.len())];
+        }
+        let total = self.cumulative[self.cumulative.len() - 1];
+        let t = rng.random::<f64>() * total;
+        let i = self.cumulative.partition_point(|&c| c <= t);
+        &self.states[i.min(self.states.len() - 1)]
+    }
+}
+
+/// One weighted sample of an observation node's belief.
+#[derive(Debug, Clone)]
+struct Sample<S> {
+    state: S,
+    reward: f64,
+    /// Cumulative weight up to and including this sample.
+    cum: f64,
+}
+
+/// What an action generator sees of a node's belief: the root particle set, or a tree node's
+/// weighted samples.
+#[derive(Debug)]
+pub struct BeliefView<'a, S> {
+    view: View<'a, S>,
+}
+
+#[derive(Debug)]
+enum View<'a, S> {
+    Root(&'a ParticleSet<S>),
+    Node(&'a [Sample<S>]),
+}
+
+impl<S> BeliefView<'_, S> {
+    /// Draws a state by weight.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> &S {
+        match &self.view {
+            View::Root(p) => p.sample(rng),
+            View::Node(s) => &s[sample_index(s, rng)].state,
+        }
+    }
+
+    /// Calls `f(state, weight)` for every state (unnormalised weights).
+    pub fn for_each<F: FnMut(&S, f64)>(&self, mut f: F) {
+        match &self.view {
+            View::Root(p) => {
+                for (i, s) in p.states().iter().enumerate() {
+                    f(s, p.weight(i));
+                }
+            }
+            View::Node(samples) => {
+                let mut prev = 0.0;
+                for s in samples.iter() {
+                    f(&s.state, s.cum - prev);
+                    prev = s.cum;
+                }
+            }
+        }
+    }
+}
+
+fn sample_index<S, R: Rng + ?Sized>(samples: &[Sample<S>], rng: &mut R) -> usize {
+    let total = samples[samples.len() - 1].cum;
+    if total > 0.0 {
+        let t = rng.random::<f64>() * total;
+        samples
+            .partition_point(|s| s.cum <= t)
+            .min(samples.len() - 1)
+    } else {
+        rng.random_range(0..samples.len())
+    }
+}
+
+/// Proposes actions under POMCPOW's action progressive widening (POMCPOW.jl's `next_action`).
+pub trait PomcpowActionGenerator<P: Pomdp + ?Sized> {
+    /// A new action to try at a node whose belief is `belief`.
+    fn next_action<R: Rng + ?Sized>(
+        &mut self,
+        pomdp: &P,
+        belief: BeliefView<'_, P::State>,
+        node: NodeInfo,
+        rng: &mut R,
+    ) -> P::Action;
+}
+
+/// The default generator: [`Pomdp::sample_action`] at a state drawn from the node's belief.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SampleStateAction;
+
+impl<P: Pomdp + ?Sized> PomcpowActionGenerator<P> for SampleStateAction {
+    fn next_action<R: Rng + ?Sized>(
+        &mut self,
+        pomdp: &P,
+        belief: BeliefView<'_, P::State>,
+        _: NodeInfo,
+        rng: &mut R,
+    ) -> P::Action {
+        let s = belief.sample(rng);
+        pomdp.sample_action(s, rng)
+    }
+}
+
+/// A leaf value estimate from a state of a POMDP (POMCPOW.jl's `estimate_value`).
+pub trait StateEstimate<P: Pomdp + ?Sized> {
+    /// The discounted value of `s` over the remaining `depth` steps.
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        pomdp: &P,
+        s: &P::State,
+        depth: usize,
+        rng: &mut R,
+    ) -> Result<f64>;
+}
+
+/// Rollout of a fully observable policy on the state (POMCPOW.jl's `FORollout`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoRollout<Pol>(pub Pol);
+
+impl<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>> StateEstimate<P> for FoRollout<Pol> {
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        pomdp: &P,
+        s: &P::State,
+        depth: usize,
+        rng: &mut R,
+    ) -> Result<f64> {
+        Ok(rollout(pomdp, &mut self.0, s, depth, rng))
+    }
+}
+
+impl<P: Pomdp + ?Sized> StateEstimate<P> for ConstantValue {
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        _: &P,
+        _: &P::State,
+        _: usize,
+        _: &mut R,
+    ) -> Result<f64> {
+        Ok(self.0)
+    }
+}
+
+/// POMCPOW planner for the POMDP `P`, with leaf estimate `V` and action proposals `G`.
+///
+/// Implements [`Planner`] with `Belief = ParticleSet<P::State>`: every query starts from a root
+/// state drawn by weight from that set. The chosen action has the highest value among visited root
+/// actions (POMCPOW.jl's `MaxQ`).
+#[derive(Debug)]
+pub struct Pomcpow<P: ObservationModel, V, G = SampleStateAction> {
+    pomdp: P,
+    config: PomcpowConfig,
+    estimate: V,
+    generator: G,
+    // Observation (belief) nodes; node 0 is the root.
+    h_total_n: Vec<u64>,
+    h_first_action: Vec<u32>,
+    h_last_action: Vec<u32>,
+    h_n_actions: Vec<u32>,
+    h_next_sibling: Vec<u32>,
+    h_obs: Vec<Option<P::Observation>>,
+    /// Log-likelihood that weight 1 stands for in the node's samples.
+    h_ref: Vec<f64>,
+    /// Node samples; kept (cleared, not dropped) between calls so their buffers are reused.
+    h_samples: Vec<Vec<Sample<P::State>>>,
+    n_h: usize,
+    // Action nodes.
+    a_action: Vec<P::Action>,
+    a_n: Vec<u64>,
+    a_v: Vec<f64>,
+    a_first_child: Vec<u32>,
+    a_last_child: Vec<u32>,
+    a_n_children: Vec<u32>,
+    a_next_sibling: Vec<u32>,
+    depth_reached: usize,
+}
+
+impl<P: ObservationModel, V: StateEstimate<P>> Pomcpow<P, V, SampleStateAction> {
+    /// Builds the planner after validating `config`. Fails when the action space is continuous
+    /// but `enable_action_pw` is false.
+    pub fn new(pomdp: P, config: PomcpowConfig, estimate: V) -> Result<Self> {
+        config.validate()?;
+        if !config.enable_action_pw && matches!(pomdp.actions(), Actions::Continuous) {
+            return Err(Error::invalid(
+                "enable_action_pw",
+                false,
+                "must be true for a continuous action space",
+            ));
+        }
+        if let Actions::Finite(a) = pomdp.actions()
+            && a.is_empty()
+        {
+            return Err(Error::invalid("actions", "[]", "the action set is empty"));
+        }
+        Ok(Self {
+            pomdp,
+            config,
+            estimate,
+            generator: SampleStateAction,
+            h_total_n: Vec::new(),
+            h_first_action: Vec::new(),
+            h_last_action: Vec::new(),
+            h_n_actions: Vec::new(),
+            h_next_sibling: Vec::new(),
+            h_obs: Vec::new(),
+            h_ref: Vec::new(),
+            h_samples: Vec::new(),
+            n_h: 0,
+            a_action: Vec::new(),
+            a_n: Vec::new(),
+            a_v: Vec::new(),
+            a_first_child: Vec::new(),
+            a_last_child: Vec::new(),
+            a_n_children: Vec::new(),
+            a_next_sibling: Vec::new(),
+            depth_reached: 0,
+        })
+    }
+}
+
+impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pomcpow<P, V, G> {
+    /// Replaces the action generator.
+    pub fn with_action_generator<G2: PomcpowActionGenerator<P>>(
+        self,
+        generator: G2,
+    ) -> Pomcpow<P, V, G2> {
+        Pomcpow {
+            pomdp: self.pomdp,
+            config: self.config,
+            estimate: self.estimate,
+            generator,
+            h_total_n: self.h_total_n,
+            h_first_action: self.h_first_action,
+            h_last_action: self.h_last_action,
+            h_n_actions: self.h_n_actions,
+            h_next_sibling: self.h_next_sibling,
+            h_obs: self.h_obs,
+            h_ref: self.h_ref,
+            h_samples: self.h_samples,
+            n_h: 0,
+            a_action: self.a_action,
+            a_n: self.a_n,
+            a_v: self.a_v,
+            a_first_child: self.a_first_child,
+            a_last_child: self.a_last_child,
+            a_n_children: self.a_n_children,
+            a_next_sibling: self.a_next_sibling,
+            depth_reached: 0,
+        }
+    }
+
+    /// The POMDP planned in.
+    pub fn pomdp(&self) -> &P {
+        &self.pomdp
+    }
+
+    /// The options.
+    pub fn config(&self) -> &PomcpowConfig {
+        &self.config
+    }
+
+    /// The search depth actually used: `min(max_depth, ceil(ln eps / ln gamma))`.
+    pub fn effective_depth(&self) -> usize {
+        let g = self.pomdp.discount();
+        if g >= 1.0 {
+            return self.config.max_depth;
+        }
+        let d = (self.config.eps.ln() / g.ln()).ceil().max(1.0);
+        (d as usize).min(self.config.max_depth)
+    }
+
+    /// `(n, observation children)` of every action node after the last search.
+    pub fn action_node_counts(&self) -> Vec<(u64, usize)> {
+        (0..self.a_n.len())
+            .map(|a| (self.a_n[a], self.a_n_children[a] as usize))
+            .collect()
+    }
+
+    /// `(N, actions, belief samples)` of every observation node after the last search.
+    pub fn observation_node_counts(&self) -> Vec<(u64, usize, usize)> {
+        (0..self.n_h)
+            .map(|h| {
+                (
+                    self.h_total_n[h],
+                    self.h_n_actions[h] as usize,
+                    self.h_samples[h].len(),
+                )
+            })
+            .collect()
+    }
+
+    fn clear(&mut self) {
+        self.h_total_n.clear();
+        self.h_first_action.clear();
+        self.h_last_action.clear();
+        self.h_n_actions.clear();
+        self.h_next_sibling.clear();
+        self.h_obs.clear();
+        self.h_ref.clear();
+        self.n_h = 0;
+        self.a_action.clear();
+        self.a_n.clear();
+        self.a_v.clear();
+        self.a_first_child.clear();
+        self.a_last_child.clear();
+        self.a_n_children.clear();
+        self.a_next_sibling.clear();
+    }
+
+    fn push_h(&mut self, obs: Option<P::Observation>, ll_ref: f64) -> u32 {
+        let id = self.n_h;
+        self.h_total_n.push(0);
+        self.h_first_action.push(NONE);
+        self.h_last_action.push(NONE);
+        self.h_n_actions.push(0);
+        self.h_next_sibling.push(NONE);
+        self.h_obs.push(obs);
+        self.h_ref.push(ll_ref);
+        if id < self.h_samples.len() {
+            self.h_samples[id].clear();
+        } else {
+            self.h_samples.push(Vec::with_capacity(4));
+        }
+        self.n_h += 1;
+        id as u32
+    }
+
+    fn push_action(&mut self, h: u32, a: P::Action) -> u32 {
+        let id = self.a_n.len() as u32;
+        self.a_action.push(a);
+        self.a_n.push(self.config.init_n);
+        self.a_v.push(self.config.init_v);
+        self.a_first_child.push(NONE);
+        self.a_last_child.push(NONE);
+        self.a_n_children.push(0);
+        self.a_next_sibling.push(NONE);
+        let hi = h as usize;
+        let last = self.h_last_action[hi];
+        if last == NONE {
+            self.h_first_action[hi] = id;
+        } else {
+            self.a_next_sibling[last as usize] = id;
+        }
+        self.h_last_action[hi] = id;
+        self.h_n_actions[hi] += 1;
+        self.h_total_n[hi] += self.config.init_n;
+        id
+    }
+
+    fn link_child(&mut self, a: u32, h: u32) {
+        let ai = a as usize;
+        let last = self.a_last_child[ai];
+        if last == NONE {
+            self.a_first_child[ai] = h;
+        } else {
+            self.h_next_sibling[last as usize] = h;
+        }
+        self.a_last_child[ai] = h;
+        self.a_n_children[ai] += 1;
+    }
+
+    /// Adds `(sp, r)` with weight `exp(ll - ref)` to node `h`'s belief, rescaling the node's
+    /// weights when a sample is far more likely than the reference (no overflow, no NaN).
+    fn push_weighted(&mut self, h: usize, sp: P::State, r: f64, ll: f64) {
+        let mut w = (ll - self.h_ref[h]).exp();
+        let samples = &mut self.h_samples[h];
+        if w > 1e200 {
+            let scale = (self.h_ref[h] - ll).exp();
+            for s in samples.iter_mut() {
+                s.cum *= scale;
+            }
+            self.h_ref[h] = ll;
+            w = 1.0;
+        }
+        let prev = samples.last().map_or(0.0, |s| s.cum);
+        samples.push(Sample {
+            state: sp,
+            reward: r,
+            cum: prev + w,
+        });
+    }
+
+    fn select<R: Rng + ?Sized>(&self, h: u32, rng: &mut R) -> Result<u32> {
+        let hi = h as usize;
+        let c = self.config.criterion.c;
+        let ltn = (self.h_total_n[hi] as f64).ln();
+        let mut best = NONE;
+        let mut best_val = f64::NEG_INFINITY;
+        let mut ties = 0u32;
+        let mut a = self.h_first_action[hi];
+        while a != NONE {
+            let ai = a as usize;
+            let n = self.a_n[ai];
+            let v = self.a_v[ai];
+            let val = if n == 0 && ltn <= 0.0 {
+                v
+            } else if n == 0 {
+                f64::INFINITY
+            } else {
+                v + c * (ltn / n as f64).sqrt()
+            };
+            if val.is_nan() {
+                return Err(Error::Planner(format!(
+                    "UCB is NaN (v = {v}, n = {n}, ln N = {ltn})"
+                )));
+            }
+            if best == NONE || val > best_val {
+                best = a;
+                best_val = val;
+                ties = 1;
+            } else if val == best_val {
+                ties += 1;
+                if rng.random_range(0..ties) == 0 {
+                    best = a;
+                }
+            }
+            a = self.a_next_sibling[ai];
+        }
+        if best == NONE {
+            return Err(Error::Planner("a tree node has no actions".into()));
+        }
+        Ok(best)
+    }
+
+    fn expand_actions<R: Rng + ?Sized>(
+        &mut self,
+        root: &ParticleSet<P::State>,
+        h: u32,
+        level: usize,
+        rng: &mut R,
+    ) {
+        let hi = h as usize;
+        if self.config.enable_action_pw {
+            let n_act = self.h_n_actions[hi];
+            let total = self.h_total_n[hi];
+            if f64::from(n_act)
+                <= self.config.k_action * (total as f64).powf(self.config.alpha_action)
+            {
+                let view = if h == 0 {
+                    View::Root(root)
+                } else {
+                    View::Node(&self.h_samples[hi])
+                };
+                let info = NodeInfo {
+                    is_root: h == 0,
+                    children: n_act as usize,
+                    visits: total,
+                    depth: level,
+                };
+                let a = self
+                    .generator
+                    .next_action(&self.pomdp, BeliefView { view }, info, rng);
+                self.push_action(h, a);
+            }
+        } else if self.h_n_actions[hi] == 0
+            && let Actions::Finite(actions) = self.pomdp.actions()
+        {
+            let actions: Vec<P::Action> = actions.to_vec();
+            for a in actions {
+                self.push_action(h, a);
+            }
+        }
+    }
+
+    fn simulate<R: Rng + ?Sized>(
+        &mut self,
+        root: &ParticleSet<P::State>,
+        h: u32,
+        s: &P::State,
+        d: usize,
+        level: usize,
+        rng: &mut R,
+    ) -> Result<f64> {
+        self.depth_reached = self.depth_reached.max(level);
+        if d == 0 || self.pomdp.is_terminal(s) {
+            return Ok(0.0);
+        }
+        self.expand_actions(root, h, level, rng);
+        let anode = self.select(h, rng)?;
+        let ai = anode as usize;
+        let gamma = self.pomdp.discount();
+        let n_children = self.a_n_children[ai];
+        let t = self.pomdp.step(s, &self.a_action[ai], rng);
+        check_reward(t.reward)?;
+        let widen = n_children == 0
+            || f64::from(n_children)
+                <= self.config.k_observation
+                    * (self.a_n[ai] as f64).powf(self.config.alpha_observation);
+        let big_r = if widen {
+            let ll = self.likelihood(s, ai, &t.next_state, &t.observation)?;
+            let v = if d <= 1 || self.pomdp.is_terminal(&t.next_state) {
+                0.0
+            } else {
+                self.estimate
+                    .estimate(&self.pomdp, &t.next_state, d - 1, rng)?
+            };
+            if v.is_nan() {
+                return Err(Error::Planner("the value estimate returned NaN".into()));
+            }
+            let hao = self.push_h(Some(t.observation), if ll.is_finite() { ll } else { 0.0 });
+            self.push_weighted(hao as usize, t.next_state, t.reward, ll);
+            self.link_child(anode, hao);
+            self.depth_reached = self.depth_reached.max(level + 1);
+            t.reward + gamma * v
+        } else {
+            let k = rng.random_range(0..n_children);
+            let mut hao = self.a_first_child[ai];
+            for _ in 0..k {
+                hao = self.h_next_sibling[hao as usize];
+            }
+            let hi = hao as usize;
+            let ll = {
+                let o = self.h_obs[hi]
+                    .as_ref()
+                    .ok_or_else(|| Error::Planner("observation node without observation".into()))?;
+                self.likelihood(s, ai, &t.next_state, o)?
+            };
+            self.push_weighted(hi, t.next_state, t.reward, ll);
+            let j = sample_index(&self.h_samples[hi], rng);
+            let sample = &self.h_samples[hi][j];
+            let (sp, r) = (sample.state.clone(), sample.reward);
+            r + gamma * self.simulate(root, hao, &sp, d - 1, level + 1, rng)?
+        };
+        self.a_n[ai] += 1;
+        self.h_total_n[h as usize] += 1;
+        if self.a_v[ai] != f64::NEG_INFINITY {
+            let n = self.a_n[ai] as f64;
+            self.a_v[ai] += (big_r - self.a_v[ai]) / n;
+        }
+        Ok(big_r)
+    }
+
+    fn likelihood(
+        &self,
+        s: &P::State,
+        ai: usize,
+        sp: &P::State,
+        o: &P::Observation,
+    ) -> Result<f64> {
+        let ll = self
+            .pomdp
+            .observation_log_likelihood(s, &self.a_action[ai], sp, o);
+        if ll.is_nan() {
+            return Err(Error::Model(
+                "observation_log_likelihood returned NaN".into(),
+            ));
+        }
+        Ok(ll)
+    }
+
+    fn info(&self, queries: u64, elapsed: Duration) -> PlanInfo<P::Action> {
+        let mut root = Vec::new();
+        if self.n_h > 0 {
+            let mut a = self.h_first_action[0];
+            while a != NONE {
+                let ai = a as usize;
+                root.push(ActionStats {
+                    action: self.a_action[ai].clone(),
+                    visits: self.a_n[ai],
+                    q: self.a_v[ai],
+                });
+                a = self.a_next_sibling[ai];
+            }
+        }
+        PlanInfo {
+            root,
+            tree_size: self.n_h + self.a_n.len(),
+            depth_reached: self.depth_reached,
+            queries,
+            elapsed,
+        }
+    }
+}
+
+fn check_reward(r: f64) -> Result<()> {
+    if r.is_nan() {
+        return Err(Error::Model(
+            "the generative model returned a NaN reward".into(),
+        ));
+    }
+    Ok(())
+}
+
+impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Planner
+    for Pomcpow<P, V, G>
+{
+    type Belief = ParticleSet<P::State>;
+    type Action = P::Action;
+
+    fn action<R: Rng + ?Sized>(
+        &mut self,
+        b: &ParticleSet<P::State>,
+        rng: &mut R,
+    ) -> Result<(P::Action, PlanInfo<P::Action>)> {
+        let start = Instant::now();
+        self.clear();
+        let q = self.config.tree_queries as usize;
+        self.h_total_n.reserve(q + 1);
+        self.a_n.reserve(q + 1);
+        self.push_h(None, 0.0);
+        self.depth_reached = 0;
+        let depth = self.effective_depth();
+        let mut queries = 0;
+        while queries < self.config.tree_queries {
+            let s = b.sample(rng);
+            if !self.pomdp.is_terminal(s)
+                && let Err(e) = self.simulate(b, 0, s, depth, 0, rng)
+            {
+                self.clear();
+                return Err(e);
+            }
+            queries += 1;
+            if let Some(t) = self.config.max_time
+                && start.elapsed() >= t
+            {
+                break;
+            }
+        }
+        let info = self.info(queries, start.elapsed());
+        let action = best_by_q(&info.root).ok_or_else(|| {
+            Error::Planner("no root action was tried: every root sample is terminal".into())
+        })?;
+        Ok((action, info))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mdh_core::{RandomPolicy, Transition, rng_from_seed};
+
+    /// A two-state "tiger-like" problem with a continuous observation: the hidden side is 0 or 1;
+    /// `Listen` (cost 1) observes N(side, 0.5); `Open(i)` pays +10 if i is the side, else -20, and
+    /// ends the episode. From an even belief, listening first is optimal for a deep enough search.
+    #[derive(Debug, Clone)]
+    struct Tiger;
+
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    enum TAct {
+        Listen,
+        Open(u8),
+    }
+    const TIGER_ACTIONS: [TAct; 3] = [TAct::Listen, TAct::Open(0), TAct::Open(1)];
+
+    impl Pomdp for Tiger {
+        type State = (u8, bool); // (side, done)
+        type Action = TAct;
+        type Observation = f64;
+        fn discount(&self) -> f64 {
+            0.95
+        }
+        fn is_terminal(&self, s: &(u8, bool)) -> bool {
+            s.1
+        }
+        fn initial_state<R: Rng + ?Sized>(&self, rng: &mut R) -> (u8, bool) {
+            (rng.random_range(0..2), false)
+        }
+        fn actions(&self) -> Actions<'_, TAct> {
+            Actions::Finite(&TIGER_ACTIONS)
+        }
+        fn transition<R: Rng + ?Sized>(&self, s: &(u8, bool), a: &TAct, _: &mut R) -> (u8, bool) {
+            (s.0, matches!(a, TAct::Open(_)))
+        }
+        fn observation<R: Rng + ?Sized>(
+            &self,
+            _: &(u8, bool),
+            a: &TAct,
+            sp: &(u8, bool),
+            rng: &mut R,
+        ) -> f64 {
+            match a {
+                TAct::Listen => f64::from(sp.0) + 0.5 * rng.sample::<f64, _>(rand_distr_normal()),
+                TAct::Open(_) => 0.0,
+            }
+        }
+        fn reward(&self, s: &(u8, bool), a: &TAct, _: &(u8, bool), _: &f64) -> f64 {
+            match a {
+                TAct::Listen => -1.0,
+                TAct::Open(i) if *i == s.0 => 10.0,
+                TAct::Open(_) => -20.0,
+            }
+        }
+    }
+
+    /// Standard normal via Box-Muller on two uniforms (keeps the test free of rand_distr).
+    fn rand_distr_normal() -> impl rand::distr::Distribution<f64> {
+        struct N;
+        impl rand::distr::Distribution<f64> for N {
+            fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+                let u1: f64 = 1.0 - rng.random::<f64>();
+                let u2: f64 = rng.random::<f64>();
+                (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+            }
+        }
+        N
+    }
+
+    impl ObservationModel for Tiger {
+        fn observation_log_likelihood(
+            &self,
+            _: &(u8, bool),
+            a: &TAct,
+            sp: &(u8, bool),
+            o: &f64,
+        ) -> f64 {
+            match a {
+                TAct::Listen => {
+                    let z = (o - f64::from(sp.0)) / 0.5;
+                    -0.5 * z * z
+                }
+                TAct::Open(_) => 0.0,
+            }
+        }
+    }
+
+    fn even_belief() -> ParticleSet<(u8, bool)> {
+        ParticleSet::uniform(vec![(0, false), (1, false)]).unwrap()
+    }
+
+    #[test]
+    fn listens_under_uncertainty_and_opens_when_sure() {
+        let cfg = PomcpowConfig {
+            tree_queries: 3000,
+            enable_action_pw: false,
+            criterion: MaxUcb { c: 20.0 },
+            k_observation: 3.0,
+            alpha_observation: 0.1,
+            max_depth: 5,
+            ..Default::default()
+        };
+        let mut p = Pomcpow::new(Tiger, cfg, FoRollout(RandomPolicy)).unwrap();
+        let (a, info) = p.action(&even_belief(), &mut rng_from_seed(1)).unwrap();
+        assert_eq!(a, TAct::Listen, "{info:?}");
+        // With the side known, opening the right door (+10) beats listening.
+        let sure = ParticleSet::uniform(vec![(1, false)]).unwrap();
+        let (a, info) = p.action(&sure, &mut rng_from_seed(1)).unwrap();
+        assert_eq!(a, TAct::Open(1));
+        let q_open = info
+            .root
+            .iter()
+            .find(|s| s.action == TAct::Open(1))
+            .unwrap()
+            .q;
+        assert!((q_open - 10.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn node_beliefs_are_weighted_by_the_likelihood() {
+        // After a Listen that observed o close to 1, the node's samples with side 1 carry weight
+        // exp(-2 (o - 1)^2) against exp(-2 o^2) for side 0: check the stored weights exactly.
+        let cfg = PomcpowConfig {
+            tree_queries: 400,
+            enable_action_pw: false,
+            k_observation: 0.5,
+            alpha_observation: 0.0,
+            max_depth: 3,
+            ..Default::default()
+        };
+        let mut p = Pomcpow::new(Tiger, cfg, ConstantValue(0.0)).unwrap();
+        p.action(&even_belief(), &mut rng_from_seed(3)).unwrap();
+        let mut checked = 0;
+        for h in 1..p.n_h {
+            let Some(o) = p.h_obs[h] else { continue };
+            let samples = &p.h_samples[h];
+            if samples.len() < 5 {
+                continue;
+            }
+            let mut prev = 0.0;
+            let r = p.h_ref[h];
+            for s in samples {
+                let w = s.cum - prev;
+                prev = s.cum;
+                let z = (o - f64::from(s.state.0)) / 0.5;
+                // Open-door nodes have likelihood 1 for every sample.
+                let expect = if s.reward == -1.0 {
+                    (-0.5 * z * z - r).exp()
+                } else {
+                    1.0
+                };
+                assert!(
+                    (w - expect).abs() < 1e-9 * expect.max(1.0),
+                    "{w} vs {expect}"
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 50);
+        // Observation widening with k = 0.5, alpha = 0: exactly one child per visited action.
+        for (n, children) in p.action_node_counts() {
+            assert_eq!(children, usize::from(n > 0), "n = {n}");
+        }
+    }
+
+    #[derive(Debug, Clone)]
+    struct Cont;
+    impl Pomdp for Cont {
+        type State = f64;
+        type Action = f64;
+        type Observation = f64;
+        fn discount(&self) -> f64 {
+            0.9
+        }
+        fn is_terminal(&self, _: &f64) -> bool {
+            false
+        }
+        fn initial_state<R: Rng + ?Sized>(&self, _: &mut R) -> f64 {
+            0.0
+        }
+        fn actions(&self) -> Actions<'_, f64> {
+            Actions::Continuous
+        }
+        fn sample_action<R: Rng + ?Sized>(&self, _: &f64, rng: &mut R) -> f64 {
+            rng.random::<f64>()
+        }
+        fn transition<R: Rng + ?Sized>(&self, s: &f64, a: &f64, rng: &mut R) -> f64 {
+            s + a + 0.1 * rng.random::<f64>()
+        }
+        fn observation<R: Rng + ?Sized>(&self, _: &f64, _: &f64, sp: &f64, rng: &mut R) -> f64 {
+            sp + rng.random::<f64>()
+        }
+        fn reward(&self, _: &f64, a: &f64, _: &f64, _: &f64) -> f64 {
+            -(a - 0.3).abs()
+        }
+        fn step<R: Rng + ?Sized>(&self, s: &f64, a: &f64, rng: &mut R) -> Transition<f64, f64> {
+            let next_state = self.transition(s, a, rng);
+            let observation = self.observation(s, a, &next_state, rng);
+            Transition {
+                reward: self.reward(s, a, &next_state, &observation),
+                next_state,
+                observation,
+            }
+        }
+    }
+    impl ObservationModel for Cont {
+        fn observation_log_likelihood(&self, _: &f64, _: &f64, sp: &f64, o: &f64) -> f64 {
+            if (0.0..1.0).contains(&(o - sp)) {
+                0.0
+            } else {
+                f64::NEG_INFINITY
+            }
+        }
+    }
+
+    /// The widening rule `children <= k n^alpha` replayed over `n` visits.
+    fn widened(n: u64, k: f64, alpha: f64) -> usize {
+        let mut c = 0usize;
+        for visits in 0..n {
+            if c == 0 || c as f64 <= k * (visits as f64).powf(alpha) {
+                c += 1;
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn widening_counts_follow_the_formula_and_seeds_repeat() {
+        let cfg = PomcpowConfig {
+            tree_queries: 2000,
+            k_action: 3.0,
+            alpha_action: 0.3,
+            k_observation: 2.0,
+            alpha_observation: 0.25,
+            max_depth: 4,
+            ..Default::default()
+        };
+        let mut p = Pomcpow::new(Cont, cfg.clone(), FoRollout(RandomPolicy)).unwrap();
+        let b = ParticleSet::uniform(vec![0.0, 0.5]).unwrap();
+        let (_, info) = p.action(&b, &mut rng_from_seed(8)).unwrap();
+        for (n, children) in p.action_node_counts() {
+            if n > 0 {
+                assert_eq!(
+                    children,
+                    widened(n, cfg.k_observation, cfg.alpha_observation)
+                );
+            }
+        }
+        for (total, actions, _) in p.observation_node_counts() {
+            if total > 0 {
+                assert_eq!(actions, widened(total, cfg.k_action, cfg.alpha_action));
+            }
+        }
+        assert_eq!(info.root.iter().map(|a| a.visits).sum::<u64>(), 2000);
+        assert!(
+            (2..=4).contains(&info.depth_reached),
+            "{}",
+            info.depth_reached
+        );
+        let mut info2 = p.action(&b, &mut rng_from_seed(8)).unwrap().1;
+        let mut info1 = info;
+        info1.elapsed = Duration::ZERO;
+        info2.elapsed = Duration::ZERO;
+        assert_eq!(info1, info2);
+    }
+
+    #[test]
+    fn depth_follows_the_eps_rule() {
+        let p = Pomcpow::new(Cont, PomcpowConfig::default(), ConstantValue(0.0)).unwrap();
+        // ln 0.01 / ln 0.9 = 43.7.
+        assert_eq!(p.effective_depth(), 44);
+        let cfg = PomcpowConfig {
+            max_depth: 10,
+            ..Default::default()
+        };
+        let p = Pomcpow::new(Cont, cfg, ConstantValue(0.0)).unwrap();
+        assert_eq!(p.effective_depth(), 10);
+    }
+
+    #[test]
+    fn invalid_input_is_reported() {
+        let mut c = PomcpowConfig::default();
+        c.criterion.c = -1.0;
+        assert!(
+            matches!(c.validate(), Err(Error::InvalidParameter { field, .. }) if field == "criterion.c")
+        );
+        c = PomcpowConfig {
+            eps: 0.0,
+            ..Default::default()
+        };
+        assert!(
+            matches!(c.validate(), Err(Error::InvalidParameter { field, .. }) if field == "eps")
+        );
+        assert!(ParticleSet::<f64>::uniform(vec![]).is_err());
+        assert!(ParticleSet::weighted(vec![1.0, 2.0], &[0.5, f64::NAN]).is_err());
+        assert!(ParticleSet::weighted(vec![1.0, 2.0], &[0.0, 0.0]).is_err());
+        let w = ParticleSet::weighted(vec![1.0, 2.0], &[0.0, 3.0]).unwrap();
+        let mut rng = rng_from_seed(1);
+        assert!((0..100).all(|_| *w.sample(&mut rng) == 2.0));
+        let cfg = PomcpowConfig {
+            enable_action_pw: false,
+            ..Default::default()
+        };
+        assert!(Pomcpow::new(Cont, cfg, ConstantValue(0.0)).is_err());
+    }
+}
