@@ -631,6 +631,16 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
             if !o.init_q.is_finite() {
                 return Err(ConfigError::new("planner.init_q", o.init_q, "must be finite"));
             }
+            if o.keep_tree {
+                return Err(ConfigError::new(
+                    "planner.keep_tree",
+                    true,
+                    "tree reuse across steps is not wired into the loop yet; use false",
+                ));
+            }
+            if o.tree_queries >= (1 << 30) {
+                return Err(ConfigError::new("planner.tree_queries", o.tree_queries, "must be below 2^30"));
+            }
             check_rollout(&o.rollout, actions)
         }
     }

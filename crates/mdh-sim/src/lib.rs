@@ -319,5 +319,6 @@ pub fn report(folder: &Path) -> Result<Outcome, SimError> {
 pub fn problem_name(spec: &Spec) -> &'static str {
     match spec.config.problem {
         problems::ProblemConfig::Toy(_) => "toy",
+        problems::ProblemConfig::Vdptrack(_) => "vdptrack",
     }
 }

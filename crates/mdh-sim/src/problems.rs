@@ -7,7 +7,15 @@ use crate::episode::{EpisodeHooks, EpisodeMetrics, EpisodeSetup, StepObserver, S
 use crate::planners::{FixedPlanner, RandomPlanner};
 use crate::toy::{ToyModel, ToyParams, ToyUpdater};
 use crate::{SimError, episode::TraceRecorder, run_episode};
-use mdh_core::{ActionOf, Actions, MdhBmdp, Pomdp, Updater};
+use crate::config::RolloutConfig;
+use mdh_belief::{ParticleFilterConfig, mm_pf};
+use mdh_core::{
+    ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Mdp, Pomdp, ValueEstimate, RandomPolicy, StateRollout,
+    Updater,
+};
+use mdh_planner::{Dpw, DpwConfig};
+use std::time::Duration;
+use vdptrack::{VdpObservation, VdpTrack, VdpTrackParams};
 use serde::{Deserialize, Serialize};
 
 /// The problem of an experiment and its parameters (tagged by `type`).
@@ -16,6 +24,25 @@ use serde::{Deserialize, Serialize};
 pub enum ProblemConfig {
     /// The built-in toy problem (exact belief), for tests and demonstrations.
     Toy(ToyParams),
+    /// VDPTrack (experiment 1 of the paper): MM-PF over hypotheses on object 3's mu.
+    Vdptrack(VdpTrackConfig),
+}
+
+/// VDPTrack's config: the problem's parameters (missing fields take the Table 1 preset's values)
+/// and one hypothesis per value of object 3's mu.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VdpTrackConfig {
+    /// The POMDP's numbers (`vdptrack::VdpTrackParams`; `mu[2]` is replaced by each hypothesis).
+    #[serde(default)]
+    pub params: VdpTrackParams,
+    /// Object 3's mu under each hypothesis (default the paper's `[1.4, 3.0, 0.75]`).
+    #[serde(default = "paper_mus")]
+    pub ooi_mus: Vec<f64>,
+}
+
+fn paper_mus() -> Vec<f64> {
+    vdptrack::PAPER_OOI_MUS.to_vec()
 }
 
 impl ProblemConfig {
@@ -24,6 +51,7 @@ impl ProblemConfig {
     pub fn validate(&self) -> Result<ProblemFacts, ConfigError> {
         match self {
             Self::Toy(p) => validate_toy(p),
+            Self::Vdptrack(c) => validate_vdptrack(c),
         }
     }
 
@@ -35,6 +63,12 @@ impl ProblemConfig {
                 "belief.type",
                 belief_name(other),
                 "the toy problem supports only \"exact\"",
+            )),
+            (Self::Vdptrack(_), BeliefConfig::ParticleFilter { .. }) => Ok(()),
+            (Self::Vdptrack(_), other) => Err(ConfigError::new(
+                "belief.type",
+                belief_name(other),
+                "vdptrack supports only \"particle_filter\" (MM-PF)",
             )),
         }
     }
@@ -88,6 +122,74 @@ fn validate_toy(p: &ToyParams) -> Result<ProblemFacts, ConfigError> {
     })
 }
 
+/// Maps a problem crate's parameter error to a config error under `prefix`.
+fn core_to_config(prefix: &str, e: mdh_core::Error) -> ConfigError {
+    match e {
+        mdh_core::Error::InvalidParameter {
+            field,
+            value,
+            reason,
+        } => ConfigError::new(format!("{prefix}.{field}"), value, reason),
+        other => ConfigError::new(prefix, "", other.to_string()),
+    }
+}
+
+fn validate_vdptrack(c: &VdpTrackConfig) -> Result<ProblemFacts, ConfigError> {
+    c.params
+        .validate()
+        .map_err(|e| core_to_config("problem.params", e))?;
+    if c.ooi_mus.is_empty() {
+        return Err(ConfigError::new(
+            "problem.ooi_mus",
+            "[]",
+            "needs at least one hypothesis (a mu of object 3)",
+        ));
+    }
+    for (i, m) in c.ooi_mus.iter().enumerate() {
+        if !(m.is_finite() && *m > 0.0) {
+            return Err(ConfigError::new(
+                format!("problem.ooi_mus[{i}]"),
+                m,
+                "must be finite and > 0",
+            ));
+        }
+    }
+    VdpTrack::hypotheses(&c.params, &c.ooi_mus).map_err(|e| core_to_config("problem", e))?;
+    Ok(ProblemFacts {
+        hypotheses: c.ooi_mus.len(),
+        actions: 3,
+        horizon: c.params.horizon,
+    })
+}
+
+struct VdpHooks;
+
+impl EpisodeHooks<usize, VdpObservation> for VdpHooks {
+    fn action_label(&self, a: &usize) -> String {
+        a.to_string()
+    }
+    fn observation_summary(&self, o: &VdpObservation) -> serde_json::Value {
+        serde_json::json!({ "detected": o.detected, "ranges": o.ranges })
+    }
+}
+
+fn particle_config(b: &BeliefConfig) -> mdh_core::Result<ParticleFilterConfig> {
+    match b {
+        BeliefConfig::ParticleFilter {
+            particles,
+            resample_threshold,
+        } => Ok(ParticleFilterConfig {
+            particles: *particles,
+            resample_threshold: *resample_threshold,
+        }),
+        other => Err(mdh_core::Error::invalid(
+            "belief.type",
+            belief_name(other),
+            "a particle filter is needed",
+        )),
+    }
+}
+
 struct ToyHooks;
 
 impl EpisodeHooks<usize, bool> for ToyHooks {
@@ -116,6 +218,12 @@ pub fn run_problem_episode(
             let bmdp = MdhBmdp::new(updaters, spec.prior.clone(), reward)?;
             Ok(episode(&bmdp, &spec.config.planner, &ToyHooks, setup, trace)?)
         }
+        ProblemConfig::Vdptrack(c) => {
+            let models = VdpTrack::hypotheses(&c.params, &c.ooi_mus)?;
+            let pf = particle_config(&spec.config.belief)?;
+            let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?;
+            Ok(episode(&bmdp, &spec.config.planner, &VdpHooks, setup, trace)?)
+        }
     }
 }
 
@@ -140,13 +248,55 @@ where
             let a = nth_action(bmdp.updaters()[0].model(), *action)?;
             run_episode(bmdp, &mut FixedPlanner::new(a), hooks, setup, obs)?
         }
-        PlannerConfig::Dpw(_) => {
-            return Err(mdh_core::Error::Planner(
-                "the DPW planner is not available in this build".into(),
-            ));
+        PlannerConfig::Dpw(o) => {
+            let cfg = DpwConfig {
+                tree_queries: o.tree_queries as u64,
+                max_time: o.max_time_s.map(Duration::from_secs_f64),
+                depth: o.depth,
+                exploration_constant: o.exploration_constant,
+                k_action: o.k_action,
+                alpha_action: o.alpha_action,
+                k_state: o.k_state,
+                alpha_state: o.alpha_state,
+                enable_action_pw: o.enable_action_pw,
+                init_q: o.init_q,
+                init_n: o.init_n,
+                keep_tree: false,
+            };
+            match &o.rollout {
+                RolloutConfig::Random => {
+                    let mut p = Dpw::new(bmdp, cfg, ByRef(StateRollout(RandomPolicy)))?;
+                    run_episode(bmdp, &mut p, hooks, setup, obs)?
+                }
+                RolloutConfig::Fixed { action } => {
+                    let a = nth_action(bmdp.updaters()[0].model(), *action)?;
+                    let mut p = Dpw::new(bmdp, cfg, ByRef(StateRollout(FixedPolicy(a))))?;
+                    run_episode(bmdp, &mut p, hooks, setup, obs)?
+                }
+                RolloutConfig::Constant { value } => {
+                    let mut p = Dpw::new(bmdp, cfg, ConstantValue(*value))?;
+                    run_episode(bmdp, &mut p, hooks, setup, obs)?
+                }
+            }
         }
     };
     Ok((metrics, rec.steps))
+}
+
+/// A leaf value estimate of an MDP used through a reference: lets a planner borrow the MDH-BMDP
+/// (`Dpw<&MdhBmdp<U>, _>`) while the loop uses it too.
+struct ByRef<V>(V);
+
+impl<'a, M: Mdp, V: ValueEstimate<M>> ValueEstimate<&'a M> for ByRef<V> {
+    fn estimate<R: rand::Rng + ?Sized>(
+        &mut self,
+        mdp: &&'a M,
+        s: &M::State,
+        depth: usize,
+        rng: &mut R,
+    ) -> mdh_core::Result<f64> {
+        self.0.estimate(*mdp, s, depth, rng)
+    }
 }
 
 /// The action with index `i` of a finite action space.
