@@ -675,7 +675,9 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G
             self.states.push(None);
         }
         self.kept = false;
-        let q = self.config.tree_queries as usize;
+        // Preallocate for the query budget (capped: a time-limited search may set a huge budget;
+        // the arena keeps its capacity between calls, so later searches do not reallocate).
+        let q = (self.config.tree_queries as usize).min(crate::MAX_RESERVE);
         let per_state = match self.mdp.actions() {
             Actions::Finite(a) if !self.config.enable_action_pw => a.len(),
             _ => 2,

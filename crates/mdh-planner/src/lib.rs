@@ -22,6 +22,9 @@ pub use pomcpow::{
     SampleStateAction, StateEstimate,
 };
 
+/// Most nodes preallocated for one search (the arenas grow past it when needed).
+pub(crate) const MAX_RESERVE: usize = 1 << 18;
+
 /// Index meaning "no node" in the arenas' linked lists.
 pub(crate) const NONE: u32 = u32::MAX;
 

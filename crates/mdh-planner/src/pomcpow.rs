@@ -485,6 +485,26 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
             .collect()
     }
 
+    /// Preallocates room for `n` observation and action nodes (capacity is kept between calls).
+    fn reserve(&mut self, n: usize) {
+        let h = n.saturating_sub(self.h_total_n.len());
+        self.h_total_n.reserve(h);
+        self.h_first_action.reserve(h);
+        self.h_last_action.reserve(h);
+        self.h_n_actions.reserve(h);
+        self.h_next_sibling.reserve(h);
+        self.h_obs.reserve(h);
+        self.h_ref.reserve(h);
+        let a = n.saturating_sub(self.a_n.len());
+        self.a_action.reserve(a);
+        self.a_n.reserve(a);
+        self.a_v.reserve(a);
+        self.a_first_child.reserve(a);
+        self.a_last_child.reserve(a);
+        self.a_n_children.reserve(a);
+        self.a_next_sibling.reserve(a);
+    }
+
     fn clear(&mut self) {
         self.h_total_n.clear();
         self.h_first_action.clear();
@@ -790,9 +810,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pla
     ) -> Result<(P::Action, PlanInfo<P::Action>)> {
         let start = Instant::now();
         self.clear();
-        let q = self.config.tree_queries as usize;
-        self.h_total_n.reserve(q + 1);
-        self.a_n.reserve(q + 1);
+        self.reserve((self.config.tree_queries as usize).min(crate::MAX_RESERVE) + 1);
         self.push_h(None, 0.0);
         self.depth_reached = 0;
         let depth = self.effective_depth();
