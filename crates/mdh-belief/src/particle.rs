@@ -451,7 +451,12 @@ mod tests {
 
     #[test]
     fn weighted_belief_rejects_bad_weights() {
-        for w in [vec![1.0], vec![-1.0, 1.0], vec![f64::NAN, 1.0], vec![0.0, 0.0]] {
+        for w in [
+            vec![1.0],
+            vec![-1.0, 1.0],
+            vec![f64::NAN, 1.0],
+            vec![0.0, 0.0],
+        ] {
             let e = ParticleBelief::from_weighted(vec![0, 1], w).unwrap_err();
             assert!(matches!(e, Error::InvalidParameter { ref field, .. } if field == "weights"));
         }

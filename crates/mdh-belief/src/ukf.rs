@@ -353,8 +353,7 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
             // K = cross S^-1, i.e. K^T = S^-1 cross^T (S symmetric).
             let gain = s_chol.solve(&cross.transpose()).transpose();
             let sy = s_chol.solve(&y);
-            log_likelihood -= 0.5
-                * (y.dot(&sy) + log_det(&s_chol) + M as f64 * (2.0 * PI).ln());
+            log_likelihood -= 0.5 * (y.dot(&sy) + log_det(&s_chol) + M as f64 * (2.0 * PI).ln());
             mean += gain * y;
             cov -= gain * s_cov * gain.transpose();
             symmetrise(&mut cov);
@@ -463,13 +462,34 @@ mod tests {
     #[test]
     fn config_is_validated() {
         let bad = [
-            (UkfConfig { alpha: 0.0, ..Default::default() }, "alpha"),
-            (UkfConfig { beta: f64::NAN, ..Default::default() }, "beta"),
-            (UkfConfig { kappa: -3.0, ..Default::default() }, "kappa"),
+            (
+                UkfConfig {
+                    alpha: 0.0,
+                    ..Default::default()
+                },
+                "alpha",
+            ),
+            (
+                UkfConfig {
+                    beta: f64::NAN,
+                    ..Default::default()
+                },
+                "beta",
+            ),
+            (
+                UkfConfig {
+                    kappa: -3.0,
+                    ..Default::default()
+                },
+                "kappa",
+            ),
         ];
         for (c, field) in bad {
             let e = Ukf::<(), 3, 1>::new((), c).unwrap_err();
-            assert!(matches!(e, Error::InvalidParameter { field: ref f, .. } if f == field), "{e}");
+            assert!(
+                matches!(e, Error::InvalidParameter { field: ref f, .. } if f == field),
+                "{e}"
+            );
         }
     }
 
