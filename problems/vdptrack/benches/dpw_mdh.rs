@@ -6,8 +6,8 @@
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mdh_belief::{ParticleFilter, ParticleFilterConfig, mm_pf};
 use mdh_core::{
-    DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, MdhBmdp, Planner,
-    StateRollout, rng_from_seed,
+    DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, MdhBmdp, ObservationModel,
+    Planner, Pomdp, StateRollout, rng_from_seed,
 };
 use mdh_planner::{Dpw, DpwConfig};
 use std::hint::black_box;
@@ -80,5 +80,30 @@ fn bench_dpw(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_dpw);
+/// The per-particle costs inside a belief update: one transition (3 objects x substeps RK4 steps
+/// plus noise) and one observation log-likelihood.
+fn bench_model(c: &mut Criterion) {
+    let mut group = c.benchmark_group("vdptrack_model");
+    for (name, params) in [
+        ("table1", VdpTrackParams::table1()),
+        ("box05", VdpTrackParams::box05()),
+    ] {
+        let model = VdpTrack::new(params).expect("valid params");
+        let mut rng = rng_from_seed(2);
+        let s = model.initial_state(&mut rng);
+        let sp = model.transition(&s, &1, &mut rng);
+        let o = model.observation(&s, &1, &sp, &mut rng);
+        group.bench_function(format!("{name}_transition"), |bench| {
+            bench.iter(|| black_box(model.transition(black_box(&s), &1, &mut rng)))
+        });
+        group.bench_function(format!("{name}_log_likelihood"), |bench| {
+            bench.iter(|| {
+                black_box(model.observation_log_likelihood(&s, &1, black_box(&sp), black_box(&o)))
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_model, bench_dpw);
 criterion_main!(benches);

@@ -23,5 +23,5 @@ mod params;
 pub use model::{
     BEAMS, OBJECTS, VdpObservation, VdpState, VdpTrack, active_beam, rk4_step, vdp_derivative,
 };
-pub use oracle::{oracle_greedy_action, oracle_greedy_return};
+pub use oracle::{GreedyRangePolicy, oracle_greedy_action, oracle_greedy_return};
 pub use params::{NoiseRule, PAPER_OOI_MUS, VdpTrackParams, paper_ooi_mus};

@@ -53,11 +53,52 @@ pub fn vdp_derivative(mu: f64, p: &Vector2<f64>) -> Vector2<f64> {
 /// One classic fourth-order Runge-Kutta step of length `dt` of the Van der Pol field.
 #[inline]
 pub fn rk4_step(mu: f64, p: &Vector2<f64>, dt: f64) -> Vector2<f64> {
-    let k1 = vdp_derivative(mu, p);
-    let k2 = vdp_derivative(mu, &(p + k1 * (0.5 * dt)));
-    let k3 = vdp_derivative(mu, &(p + k2 * (0.5 * dt)));
-    let k4 = vdp_derivative(mu, &(p + k3 * dt));
-    p + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
+    Rk4::new(mu, dt).step(p)
+}
+
+/// An RK4 stepper with its constants precomputed (`1 / mu`, `dt / 2`, `dt / 6`), so the hot loop
+/// over particles performs no division.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Rk4 {
+    mu: f64,
+    inv_mu: f64,
+    dt: f64,
+    half_dt: f64,
+    sixth_dt: f64,
+}
+
+impl Rk4 {
+    #[inline]
+    fn new(mu: f64, dt: f64) -> Self {
+        Self {
+            mu,
+            inv_mu: 1.0 / mu,
+            dt,
+            half_dt: 0.5 * dt,
+            sixth_dt: dt / 6.0,
+        }
+    }
+
+    /// The vector field at `(x, y)`.
+    #[inline(always)]
+    fn f(&self, x: f64, y: f64) -> (f64, f64) {
+        const THIRD: f64 = 1.0 / 3.0;
+        (self.mu * (x - x * x * x * THIRD - y), x * self.inv_mu)
+    }
+
+    #[inline]
+    fn step(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        let (x, y) = (p.x, p.y);
+        let (h, hh) = (self.dt, self.half_dt);
+        let k1 = self.f(x, y);
+        let k2 = self.f(x + hh * k1.0, y + hh * k1.1);
+        let k3 = self.f(x + hh * k2.0, y + hh * k2.1);
+        let k4 = self.f(x + h * k3.0, y + h * k3.1);
+        Vector2::new(
+            x + self.sixth_dt * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0),
+            y + self.sixth_dt * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1),
+        )
+    }
 }
 
 /// The beam (0-based) whose sector `(45k, 45(k+1)]` degrees holds the bearing of `p` seen from the
@@ -114,6 +155,8 @@ pub struct VdpTrack {
     ln_norm: [f64; 2],
     /// `1 / sigma^2` for the accurate and the coarse beam.
     inv_var: [f64; 2],
+    /// One RK4 stepper per object.
+    rk4: [Rk4; OBJECTS],
 }
 
 impl VdpTrack {
@@ -126,6 +169,7 @@ impl VdpTrack {
             ln_detect,
             ln_norm: stds.map(|s| -s.ln() - LN_SQRT_2PI),
             inv_var: stds.map(|s| 1.0 / (s * s)),
+            rk4: params.mu.map(|mu| Rk4::new(mu, params.dt)),
             params,
         })
     }
@@ -173,12 +217,19 @@ impl VdpTrack {
     /// The noise-free move of one decision step (all substeps, no noise; `t` increases).
     pub fn mean_step(&self, s: &VdpState) -> VdpState {
         let mut pos = s.pos;
-        for (k, p) in pos.iter_mut().enumerate() {
-            for _ in 0..self.params.substeps {
-                *p = rk4_step(self.params.mu[k], p, self.params.dt);
-            }
+        for _ in 0..self.params.substeps {
+            self.substep(&mut pos);
         }
         VdpState { pos, t: s.t + 1 }
+    }
+
+    /// One RK4 substep of every object; the three independent objects are stepped together so
+    /// that their dependency chains overlap.
+    #[inline]
+    fn substep(&self, pos: &mut [Vector2<f64>; OBJECTS]) {
+        for (rk4, p) in self.rk4.iter().zip(pos.iter_mut()) {
+            *p = rk4.step(p);
+        }
     }
 
     /// `sigma * N(0, 1)` on both coordinates.
@@ -230,15 +281,16 @@ impl Pomdp for VdpTrack {
     fn transition<R: Rng + ?Sized>(&self, s: &VdpState, _a: &usize, rng: &mut R) -> VdpState {
         let per_substep = self.params.noise_rule == NoiseRule::PerSubstep;
         let mut pos = s.pos;
-        for (k, p) in pos.iter_mut().enumerate() {
-            let mu = self.params.mu[k];
-            for _ in 0..self.params.substeps {
-                *p = rk4_step(mu, p, self.params.dt);
-                if per_substep {
+        for _ in 0..self.params.substeps {
+            self.substep(&mut pos);
+            if per_substep {
+                for p in &mut pos {
                     *p += self.noise(rng);
                 }
             }
-            if !per_substep {
+        }
+        if !per_substep {
+            for p in &mut pos {
                 *p += self.noise(rng);
             }
         }

@@ -33,3 +33,21 @@ pub fn oracle_greedy_return(model: &VdpTrack, seed: u64) -> f64 {
     }
     total
 }
+
+/// Rollout policy that looks at the object with the largest expected reward
+/// `p_detect[a] * |p_a|` in the rolled-out state (the oracle-greedy rule applied to a sampled
+/// state): an alternative to the authors' "always look at object 2" for
+/// `mdh_core::StateRollout`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GreedyRangePolicy;
+
+impl mdh_core::RolloutPolicy<VdpTrack> for GreedyRangePolicy {
+    fn action<R: rand::Rng + ?Sized>(
+        &mut self,
+        pomdp: &VdpTrack,
+        s: &crate::VdpState,
+        _rng: &mut R,
+    ) -> usize {
+        oracle_greedy_action(pomdp, s)
+    }
+}
