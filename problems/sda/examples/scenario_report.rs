@@ -120,7 +120,10 @@ mod sda_report {
             format!("{out_dir}/sda-range-difference.svg"),
             svg_plot(&series, &params, horizon as f64 * dt),
         )?;
-        println!("\nwrote {out_dir}/sda-range-difference.{{csv,svg}}");
+        std::fs::write(format!("{out_dir}/sda-visibility.svg"), gantt(sda, &params))?;
+        println!(
+            "\nwrote {out_dir}/sda-range-difference.{{csv,svg}} and {out_dir}/sda-visibility.svg"
+        );
 
         // linear-Gaussian separability: stacked measurements z = h(x0) under each hypothesis,
         // covariance J P0 J^T + R; d2 = dmu^T S^-1 dmu (the expected log-likelihood ratio is d2/2)
@@ -219,73 +222,146 @@ mod sda_report {
         }
     }
 
-    fn svg_plot(series: &[Vec<(f64, f64)>], params: &SdaParams, t_max: f64) -> String {
-        let (w, h, m) = (720.0, 420.0, 60.0);
-        let ymax = series
-            .iter()
-            .flatten()
-            .map(|p| p.1.abs())
-            .fold(1.0f64, f64::max)
-            * 1.1;
-        let x = |t: f64| m + (w - 2.0 * m) * t / t_max;
-        // symmetric log-like scale would hide the small one; use a linear scale around 0
-        let y = |v: f64| h / 2.0 - (h / 2.0 - m / 2.0) * v / ymax;
-        let colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
+    /// Visibility windows (bars) of every object from every site, with the nominal plan's
+    /// observations marked (black ticks) and the deadline tau.
+    fn gantt(sda: &Sda, params: &SdaParams) -> String {
+        let n_obj = params.objects.len();
+        let n_s = sda.sensor_count();
+        let (w, row, m, left) = (760.0, 16.0, 30.0, 110.0);
+        let h = m * 2.0 + row * (n_obj * n_s) as f64 + 20.0;
+        let dt = params.step_s;
+        let t_max = params.horizon_steps as f64 * dt;
+        let x = |t: f64| left + (w - left - m) * t / t_max;
+        let colors = ["#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e"];
         let mut s = format!(
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"11\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
         );
-        let _ = writeln!(
-            s,
-            "<line x1=\"{m}\" y1=\"{}\" x2=\"{}\" y2=\"{}\" stroke=\"black\"/>",
-            y(0.0),
-            w - m,
-            y(0.0)
-        );
-        let _ = writeln!(
-            s,
-            "<line x1=\"{m}\" y1=\"{}\" x2=\"{m}\" y2=\"{}\" stroke=\"black\"/>",
-            m / 2.0,
-            h - m / 2.0
-        );
+        for j in 0..n_s {
+            for o in 0..n_obj {
+                let r = j * n_obj + o;
+                let y = m + row * r as f64;
+                let _ = writeln!(
+                    s,
+                    "<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">sensor {j} / {}</text>",
+                    left - 6.0,
+                    y + row * 0.7,
+                    params.objects[o].name
+                );
+                for (a, b) in sda.visibility_windows(o, j) {
+                    let (x0, x1) = (x((a as f64 - 0.5) * dt), x((b as f64 + 0.5) * dt));
+                    let _ = writeln!(
+                        s,
+                        "<rect x=\"{x0:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{}\" opacity=\"0.6\"/>",
+                        y + 2.0,
+                        x1 - x0,
+                        row - 4.0,
+                        colors[o % colors.len()]
+                    );
+                }
+                for (t, step) in sda.nominal_plan().iter().enumerate() {
+                    if step[j] == Some(o) {
+                        let xt = x((t + 1) as f64 * dt);
+                        let _ = writeln!(
+                            s,
+                            "<line x1=\"{xt:.1}\" y1=\"{:.1}\" x2=\"{xt:.1}\" y2=\"{:.1}\" stroke=\"black\" stroke-width=\"2\"/>",
+                            y + 1.0,
+                            y + row - 1.0
+                        );
+                    }
+                }
+            }
+        }
+        let bottom = m + row * (n_obj * n_s) as f64;
         let tau = x(params.decision_deadline_s);
         let _ = writeln!(
             s,
-            "<line x1=\"{tau}\" y1=\"{}\" x2=\"{tau}\" y2=\"{}\" stroke=\"gray\" stroke-dasharray=\"4\"/><text x=\"{}\" y=\"{}\">tau</text>",
-            m / 2.0,
-            h - m / 2.0,
+            "<line x1=\"{tau:.1}\" y1=\"{}\" x2=\"{tau:.1}\" y2=\"{bottom}\" stroke=\"gray\" stroke-dasharray=\"4\"/><text x=\"{:.1}\" y=\"{}\">tau = {} s</text>",
+            m - 10.0,
             tau + 3.0,
-            m / 2.0 + 12.0
+            m - 12.0,
+            params.decision_deadline_s
         );
         for k in 0..=6 {
             let t = t_max * k as f64 / 6.0;
             let _ = writeln!(
                 s,
-                "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">{t:.0}</text>",
+                "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{t:.0}</text>",
                 x(t),
-                h - m / 2.0 + 16.0
+                bottom + 14.0
             );
         }
-        for v in [-ymax / 1.1, 0.0, ymax / 1.1] {
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">time since epoch (s): bars = elevation >= {} deg (nominal orbits), ticks = nominal plan</text>",
+            w / 2.0,
+            h - 6.0,
+            params.elevation_mask_deg
+        );
+        s.push_str("</svg>\n");
+        s
+    }
+
+    /// One panel per hypothesis pair (own y scale), the +-1 sigma range noise as a grey band.
+    fn svg_plot(series: &[Vec<(f64, f64)>], params: &SdaParams, t_max: f64) -> String {
+        let (w, ph, m) = (720.0, 220.0, 60.0);
+        let h = ph * series.len() as f64 + 40.0;
+        let colors = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
+        let mut s = format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+        );
+        let x = |t: f64| m + (w - 2.0 * m) * t / t_max;
+        for (i, pts) in series.iter().enumerate() {
+            let top = 10.0 + ph * i as f64;
+            let bottom = top + ph - 40.0;
+            let ymax = pts
+                .iter()
+                .map(|p| p.1.abs())
+                .fold(params.range_sigma_m, f64::max)
+                * 1.1;
+            let y = |v: f64| (top + bottom) / 2.0 - (bottom - top) / 2.0 * v / ymax;
+            let sig = params.range_sigma_m;
             let _ = writeln!(
                 s,
-                "<text x=\"{}\" y=\"{}\" text-anchor=\"end\">{v:.0}</text>",
-                m - 4.0,
-                y(v) + 4.0
+                "<rect x=\"{m}\" y=\"{:.1}\" width=\"{}\" height=\"{:.1}\" fill=\"#ddd\"/>",
+                y(sig),
+                w - 2.0 * m,
+                y(-sig) - y(sig)
             );
-        }
-        let _ = writeln!(
-            s,
-            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">time since epoch (s); points: OOI visible from a site (nominal mean)</text>",
-            w / 2.0,
-            h - 6.0
-        );
-        let _ = writeln!(
-            s,
-            "<text x=\"14\" y=\"{}\" transform=\"rotate(-90 14 {})\" text-anchor=\"middle\">predicted range difference to H0 (m)</text>",
-            h / 2.0,
-            h / 2.0
-        );
-        for (i, pts) in series.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "<line x1=\"{m}\" y1=\"{:.1}\" x2=\"{}\" y2=\"{:.1}\" stroke=\"black\"/>",
+                y(0.0),
+                w - m,
+                y(0.0)
+            );
+            let _ = writeln!(
+                s,
+                "<line x1=\"{m}\" y1=\"{top}\" x2=\"{m}\" y2=\"{bottom}\" stroke=\"black\"/>"
+            );
+            let tau = x(params.decision_deadline_s);
+            let _ = writeln!(
+                s,
+                "<line x1=\"{tau:.1}\" y1=\"{top}\" x2=\"{tau:.1}\" y2=\"{bottom}\" stroke=\"gray\" stroke-dasharray=\"4\"/><text x=\"{:.1}\" y=\"{}\">tau</text>",
+                tau + 3.0,
+                top + 12.0
+            );
+            for k in 0..=6 {
+                let t = t_max * k as f64 / 6.0;
+                let _ = writeln!(
+                    s,
+                    "<text x=\"{:.1}\" y=\"{}\" text-anchor=\"middle\">{t:.0}</text>",
+                    x(t),
+                    bottom + 14.0
+                );
+            }
+            for v in [-ymax / 1.1, 0.0, ymax / 1.1] {
+                let _ = writeln!(
+                    s,
+                    "<text x=\"{}\" y=\"{:.1}\" text-anchor=\"end\">{v:.0}</text>",
+                    m - 4.0,
+                    y(v) + 4.0
+                );
+            }
             let c = colors[i % colors.len()];
             for &(t, v) in pts {
                 let _ = writeln!(
@@ -297,13 +373,20 @@ mod sda_report {
             }
             let _ = writeln!(
                 s,
-                "<text x=\"{}\" y=\"{}\" fill=\"{c}\">H{} (B = {}) - H0</text>",
+                "<text x=\"{}\" y=\"{}\" fill=\"{c}\">range(H{}, B = {}) - range(H0, B = {}) [m]; grey: +-1 sigma range noise</text>",
                 m + 10.0,
-                m / 2.0 + 14.0 * (i as f64 + 1.0),
+                top + 12.0,
                 i + 1,
-                params.hypothesis_ballistic_coefficients[i + 1]
+                params.hypothesis_ballistic_coefficients[i + 1],
+                params.hypothesis_ballistic_coefficients[0]
             );
         }
+        let _ = writeln!(
+            s,
+            "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">time since epoch (s); points: steps at which a site sees the OOI (nominal mean trajectory)</text>",
+            w / 2.0,
+            h - 8.0
+        );
         s.push_str("</svg>\n");
         s
     }
