@@ -435,6 +435,7 @@ impl Config {
             }
         })?;
 
+        crate::problems::check_decision(&c.problem, c.decision.eps, c.decision.tau)?;
         if c.sweep.is_empty() {
             return Err(ConfigError::new("sweep", "[]", "needs at least one entry"));
         }

@@ -320,5 +320,6 @@ pub fn problem_name(spec: &Spec) -> &'static str {
     match spec.config.problem {
         problems::ProblemConfig::Toy(_) => "toy",
         problems::ProblemConfig::Vdptrack(_) => "vdptrack",
+        problems::ProblemConfig::Sda(_) => "sda",
     }
 }

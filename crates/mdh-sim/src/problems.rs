@@ -8,7 +8,8 @@ use crate::planners::{FixedPlanner, RandomPlanner};
 use crate::toy::{ToyModel, ToyParams, ToyUpdater};
 use crate::{SimError, episode::TraceRecorder, run_episode};
 use crate::config::RolloutConfig;
-use mdh_belief::{ParticleFilterConfig, mm_pf};
+use mdh_belief::{ParticleFilterConfig, UkfConfig, gm_ukf, mm_pf};
+use sda::{Sda, SdaAction, SdaObservation, SdaParams};
 use mdh_core::{
     ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Mdp, Pomdp, ValueEstimate, RandomPolicy, StateRollout,
     Updater,
@@ -26,6 +27,20 @@ pub enum ProblemConfig {
     Toy(ToyParams),
     /// VDPTrack (experiment 1 of the paper): MM-PF over hypotheses on object 3's mu.
     Vdptrack(VdpTrackConfig),
+    /// SDA (experiment 2 of the paper): GM-UKF over hypotheses on the OOI's ballistic
+    /// coefficient.
+    Sda(SdaConfig),
+}
+
+/// SDA's config: the scenario's numbers (`sda::SdaParams`; default the paper scenario). The
+/// hypotheses are `params.hypothesis_ballistic_coefficients`; the config's `decision` must agree
+/// with `params.decision_probability` and `params.decision_deadline_s`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SdaConfig {
+    /// The scenario.
+    #[serde(default)]
+    pub params: SdaParams,
 }
 
 /// VDPTrack's config: the problem's parameters (missing fields take the Table 1 preset's values)
@@ -52,6 +67,7 @@ impl ProblemConfig {
         match self {
             Self::Toy(p) => validate_toy(p),
             Self::Vdptrack(c) => validate_vdptrack(c),
+            Self::Sda(c) => validate_sda(c),
         }
     }
 
@@ -69,6 +85,12 @@ impl ProblemConfig {
                 "belief.type",
                 belief_name(other),
                 "vdptrack supports only \"particle_filter\" (MM-PF)",
+            )),
+            (Self::Sda(_), BeliefConfig::Ukf { .. } | BeliefConfig::ParticleFilter { .. }) => Ok(()),
+            (Self::Sda(_), other) => Err(ConfigError::new(
+                "belief.type",
+                belief_name(other),
+                "sda supports \"ukf\" (GM-UKF) and \"particle_filter\"",
             )),
         }
     }
@@ -162,6 +184,64 @@ fn validate_vdptrack(c: &VdpTrackConfig) -> Result<ProblemFacts, ConfigError> {
     })
 }
 
+fn validate_sda(c: &SdaConfig) -> Result<ProblemFacts, ConfigError> {
+    c.params
+        .validate()
+        .map_err(|e| core_to_config("problem.params", e))?;
+    let models = Sda::hypotheses(&c.params).map_err(|e| core_to_config("problem.params", e))?;
+    let actions = models[0].actions().as_slice().map_or(0, <[SdaAction]>::len);
+    Ok(ProblemFacts {
+        hypotheses: models.len(),
+        actions,
+        horizon: c.params.horizon_steps,
+    })
+}
+
+/// SDA's decision rule lives in its params too: the config's `decision` must agree.
+pub fn check_decision(problem: &ProblemConfig, eps: f64, tau: usize) -> Result<(), ConfigError> {
+    if let ProblemConfig::Sda(c) = problem {
+        let p_eps = 1.0 - c.params.decision_probability;
+        if (p_eps - eps).abs() > 1e-9 {
+            return Err(ConfigError::new(
+                "decision.eps",
+                eps,
+                format!(
+                    "must equal 1 - problem.params.decision_probability = {p_eps}"
+                ),
+            ));
+        }
+        let steps = c.params.deadline_step();
+        if steps != tau {
+            return Err(ConfigError::new(
+                "decision.tau",
+                tau,
+                format!(
+                    "must equal the steps within problem.params.decision_deadline_s ({steps})"
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+struct SdaHooks<'a>(&'a Sda);
+
+impl EpisodeHooks<SdaAction, SdaObservation> for SdaHooks<'_> {
+    fn action_label(&self, a: &SdaAction) -> String {
+        match a {
+            SdaAction::Nominal => "nominal".into(),
+            SdaAction::Retask(j) => format!("retask{j}"),
+        }
+    }
+    fn observation_summary(&self, o: &SdaObservation) -> serde_json::Value {
+        let sensors: Vec<usize> = o.iter().map(|(j, _)| j).collect();
+        serde_json::json!({ "sensors": sensors })
+    }
+    fn plan_change(&self, t: usize, a: &SdaAction) -> Option<bool> {
+        Some(self.0.changes_plan(t, a))
+    }
+}
+
 struct VdpHooks;
 
 impl EpisodeHooks<usize, VdpObservation> for VdpHooks {
@@ -223,6 +303,27 @@ pub fn run_problem_episode(
             let pf = particle_config(&spec.config.belief)?;
             let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?;
             Ok(episode(&bmdp, &spec.config.planner, &VdpHooks, setup, trace)?)
+        }
+        ProblemConfig::Sda(c) => {
+            let models = Sda::hypotheses(&c.params)?;
+            let hooks_model = models[0].clone();
+            let hooks = SdaHooks(&hooks_model);
+            match &spec.config.belief {
+                BeliefConfig::Ukf { alpha, beta, kappa } => {
+                    let cfg = UkfConfig {
+                        alpha: *alpha,
+                        beta: *beta,
+                        kappa: *kappa,
+                    };
+                    let bmdp = gm_ukf::<Sda, 6, 3>(models, cfg, spec.prior.clone(), reward)?;
+                    Ok(episode(&bmdp, &spec.config.planner, &hooks, setup, trace)?)
+                }
+                other => {
+                    let pf = particle_config(other)?;
+                    let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?;
+                    Ok(episode(&bmdp, &spec.config.planner, &hooks, setup, trace)?)
+                }
+            }
         }
     }
 }
