@@ -84,3 +84,20 @@ where
         Ok(rollout(u.model(), &mut self.0, &s, depth, rng))
     }
 }
+
+/// The same estimate for planners that borrow the MDH-BMDP.
+impl<U, Pol> ValueEstimate<&MdhBmdp<U>> for StateRollout<Pol>
+where
+    U: Updater,
+    Pol: RolloutPolicy<U::Model>,
+{
+    fn estimate<R: Rng + ?Sized>(
+        &mut self,
+        mdp: &&MdhBmdp<U>,
+        b: &JointBelief<U::Belief>,
+        depth: usize,
+        rng: &mut R,
+    ) -> Result<f64> {
+        <Self as ValueEstimate<MdhBmdp<U>>>::estimate(self, *mdp, b, depth, rng)
+    }
+}
