@@ -62,6 +62,9 @@ fn ukf_is_nees_consistent_on_the_true_hypothesis() {
         let means: Vec<f64> = sum.iter().map(|s| s / runs as f64).collect();
         let inside = means.iter().filter(|&&m| m >= lo && m <= hi).count();
         let overall = means.iter().sum::<f64>() / steps as f64;
+        eprintln!(
+            "H{h}: {inside}/{steps} steps with mean NEES in [{lo:.2}, {hi:.2}], time-averaged {overall:.2}"
+        );
         // per-step average NEES in the 95% band at >= 85% of the steps (5% expected outside), and
         // the time-averaged NEES near its expectation 6
         assert!(

@@ -18,6 +18,11 @@ fn two_body_conserves_energy_and_angular_momentum_over_one_orbit() {
     let x1 = propagate(&x0, period, 10.0, 0.0, forces);
     let (e0, e1) = (specific_energy(&x0), specific_energy(&x1));
     let (h0, h1) = (angular_momentum(&x0), angular_momentum(&x1));
+    eprintln!(
+        "energy drift {:.2e}, angular momentum drift {:.2e}",
+        (e1 - e0) / e0,
+        (h1 - h0).norm() / h0.norm()
+    );
     assert!(
         ((e1 - e0) / e0).abs() < 1e-9,
         "energy drift {}",
@@ -62,6 +67,7 @@ fn j2_nodal_regression_over_a_day_matches_secular_rate() {
     let p = a; // circular
     let expected = -1.5 * n * J2 * (R_EARTH / p).powi(2) * inc.cos();
     let rel = (slope - expected) / expected;
+    eprintln!("RAAN rate {slope:.6e} rad/s vs {expected:.6e} (rel {rel:.2e})");
     assert!(rel.abs() < 0.01, "RAAN rate {slope} vs {expected} ({rel})");
     // about -5 degrees per day at 400 km, 51.6 deg
     assert!((expected * 86400.0 / DEG + 5.0).abs() < 0.5);
@@ -95,6 +101,7 @@ fn drag_decay_of_a_circular_orbit_matches_analytic_rate() {
     let rho = density(a0 - R_EARTH);
     let expected = -b * rho * (GM * a0).sqrt();
     let rel = (slope - expected) / expected;
+    eprintln!("da/dt {slope:.6e} m/s vs {expected:.6e} (rel {rel:.2e})");
     assert!(rel.abs() < 0.05, "da/dt {slope} vs {expected} ({rel})");
 }
 
