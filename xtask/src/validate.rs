@@ -212,9 +212,16 @@ impl PomcpowActionGenerator<VdpTag2> for RootToNextMlFirst {
         rng: &mut R,
     ) -> TagAction {
         if node.is_root && node.children == 0 {
-            let mut items = Vec::new();
-            belief.for_each(|s, w| items.push((*s, w)));
-            let (agent, target) = mean_positions(items.iter().map(|(s, w)| (s, *w)));
+            let (mut agent, mut target, mut total) = (Vector2::zeros(), Vector2::zeros(), 0.0);
+            belief.for_each(|s, w| {
+                agent += s.agent * w;
+                target += s.target * w;
+                total += w;
+            });
+            if total > 0.0 {
+                agent /= total;
+                target /= total;
+            }
             TagAction {
                 look: false,
                 angle: pomdp.ml_heading(agent, target),

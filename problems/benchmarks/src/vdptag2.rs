@@ -212,6 +212,10 @@ pub type TagObservation = SVector<f64, 8>;
 pub struct VdpTag2 {
     params: VdpTag2Params,
     substeps: usize,
+    /// `ln meas_std + ln sqrt(2 pi)` and `ln active_meas_std + ln sqrt(2 pi)`, precomputed for the
+    /// likelihood.
+    log_norm: f64,
+    log_norm_active: f64,
 }
 
 impl Default for VdpTag2 {
@@ -222,17 +226,17 @@ impl Default for VdpTag2 {
 
 const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
 
-fn normal_ln_pdf(x: f64, mean: f64, std: f64) -> f64 {
-    let z = (x - mean) / std;
-    -0.5 * z * z - std.ln() - LN_SQRT_2PI
-}
-
 impl VdpTag2 {
     /// Builds the problem after validating `params`.
     pub fn new(params: VdpTag2Params) -> Result<Self> {
         params.validate()?;
         let substeps = (params.step_size / params.dt).round() as usize;
-        Ok(Self { params, substeps })
+        Ok(Self {
+            log_norm: params.meas_std.ln() + LN_SQRT_2PI,
+            log_norm_active: params.active_meas_std.ln() + LN_SQRT_2PI,
+            params,
+            substeps,
+        })
     }
 
     /// The parameters.
@@ -387,6 +391,7 @@ impl Pomdp for VdpTag2 {
 }
 
 impl ObservationModel for VdpTag2 {
+    /// Sum of the 8 beams' Gaussian log-densities (the active beam centred on the distance).
     fn observation_log_likelihood(
         &self,
         _: &TagState,
@@ -396,21 +401,21 @@ impl ObservationModel for VdpTag2 {
     ) -> f64 {
         let rel = sp.target - sp.agent;
         let beam = Self::active_beam(rel);
-        let std = self.params.meas_std;
-        let mut ll = 0.0;
+        let inv = 1.0 / self.params.meas_std;
+        let mut z2 = 0.0;
         for (i, &v) in o.iter().enumerate() {
-            ll += if i == beam {
-                let s = if a.look {
-                    self.params.active_meas_std
-                } else {
-                    std
-                };
-                normal_ln_pdf(v, rel.norm(), s)
-            } else {
-                normal_ln_pdf(v, 1.0, std)
-            };
+            if i != beam {
+                let z = (v - 1.0) * inv;
+                z2 += z * z;
+            }
         }
-        ll
+        let (std, norm) = if a.look {
+            (self.params.active_meas_std, self.log_norm_active)
+        } else {
+            (self.params.meas_std, self.log_norm)
+        };
+        let za = (o[beam] - rel.norm()) / std;
+        -0.5 * (z2 + za * za) - 7.0 * self.log_norm - norm
     }
 }
 
