@@ -29,7 +29,10 @@ pub struct ObjectParams {
 /// Where a ground radar stands.
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
-#[cfg_attr(feature = "serde", serde(deny_unknown_fields))]
+#[cfg_attr(
+    feature = "serde",
+    serde(deny_unknown_fields, rename_all = "snake_case")
+)]
 pub enum SiteParams {
     /// Under the OOI's nominal ground track where it first passes this argument of latitude
     /// (degrees, in `[0, 360)`), at altitude 0.

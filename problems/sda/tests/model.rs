@@ -296,6 +296,30 @@ fn params_round_trip_through_json_and_reject_unknown_fields() {
     let json = serde_json::to_string(&p).unwrap();
     let back: SdaParams = serde_json::from_str(&json).unwrap();
     assert_eq!(back, p);
+    assert!(json.contains("\"under_ground_track\""));
     let bad = json.replacen("\"range_sigma_m\"", "\"range_sigma\"", 1);
     assert!(serde_json::from_str::<SdaParams>(&bad).is_err());
+}
+
+#[test]
+fn given_sites_are_used_as_is_and_validated() {
+    let mut p = SdaParams::default();
+    p.sites = vec![sda::SiteParams::Given {
+        latitude_deg: 45.0,
+        longitude_deg: -10.0,
+        altitude_m: 100.0,
+    }];
+    let sda = Sda::new(p.clone(), 0.022).unwrap();
+    let s = sda.sites()[0];
+    assert!((s.latitude - 45.0 * DEG).abs() < 1e-12 && (s.longitude + 10.0 * DEG).abs() < 1e-12);
+    assert!((s.ecef.norm() - (sda::physics::R_EARTH + 100.0)).abs() < 1e-6);
+    assert_eq!(sda.actions().as_slice().unwrap().len(), 2);
+    p.sites = vec![sda::SiteParams::Given {
+        latitude_deg: 95.0,
+        longitude_deg: 0.0,
+        altitude_m: 0.0,
+    }];
+    assert_eq!(field_of(p.validate().unwrap_err()), "sites[0].latitude_deg");
+    p.sites = vec![];
+    assert_eq!(field_of(p.validate().unwrap_err()), "sites");
 }
