@@ -12,10 +12,25 @@ fn close(a: f64, b: f64) -> bool {
 fn toy_experiment_writes_consistent_results() {
     let dir = scratch("e2e");
     let spec = spec_of(&toy_config(dir.to_str().unwrap(), 15)).unwrap();
-    let out = mdh_sim::run_experiment(&spec, &RunOptions { threads: 2, ..Default::default() }).unwrap();
+    let out = mdh_sim::run_experiment(
+        &spec,
+        &RunOptions {
+            threads: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(out.ran, 4 * 15);
-    for f in ["config.json", "runs.jsonl", "summary.csv", "summary.md", "decision.svg",
-              "tradeoff.svg", "true_probability.svg", "traces-0.svg"] {
+    for f in [
+        "config.json",
+        "runs.jsonl",
+        "summary.csv",
+        "summary.md",
+        "decision.svg",
+        "tradeoff.svg",
+        "true_probability.svg",
+        "traces-0.svg",
+    ] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
     let svg = std::fs::read_to_string(dir.join("tradeoff.svg")).unwrap();
@@ -31,18 +46,33 @@ fn toy_experiment_writes_consistent_results() {
         assert_eq!(m.steps, 12);
         assert_eq!(r.trace.len(), m.steps);
         // Discounted base reward recomputed from the trace.
-        let disc: f64 = r.trace.iter().enumerate().map(|(t, s)| gamma_pow(gamma, t) * s.base_reward).sum();
-        assert!(close(disc, m.discounted_base_reward), "{disc} vs {}", m.discounted_base_reward);
+        let disc: f64 = r
+            .trace
+            .iter()
+            .enumerate()
+            .map(|(t, s)| gamma_pow(gamma, t) * s.base_reward)
+            .sum();
+        assert!(
+            close(disc, m.discounted_base_reward),
+            "{disc} vs {}",
+            m.discounted_base_reward
+        );
         for s in &r.trace {
             assert!(close(s.hypothesis_probs.iter().sum::<f64>(), 1.0));
         }
         // The decision is the first step whose max b_H reaches 0.8.
-        let first = r.trace.iter().position(|s| s.hypothesis_probs.iter().cloned().fold(0.0, f64::max) >= 0.8);
+        let first = r
+            .trace
+            .iter()
+            .position(|s| s.hypothesis_probs.iter().cloned().fold(0.0, f64::max) >= 0.8);
         assert_eq!(m.decision.as_ref().map(|d| d.t), first.map(|i| i + 1));
         if let Some(d) = &m.decision {
             assert_eq!(d.correct, d.hypothesis == m.true_hypothesis);
             assert_eq!(m.success_in_time, d.correct && d.t <= 6);
-            assert_eq!(m.probs_at_decision.as_ref().unwrap(), &r.trace[d.t - 1].hypothesis_probs);
+            assert_eq!(
+                m.probs_at_decision.as_ref().unwrap(),
+                &r.trace[d.t - 1].hypothesis_probs
+            );
         } else {
             assert!(!m.success_late && !m.success_in_time);
         }
@@ -60,7 +90,10 @@ fn toy_experiment_writes_consistent_results() {
         let num = |name: &str| f[col(name)].parse::<f64>().unwrap();
         let rs: Vec<_> = runs.iter().filter(|r| r.point == p).collect();
         let n = rs.len() as f64;
-        let base: Vec<f64> = rs.iter().map(|r| r.metrics.discounted_base_reward).collect();
+        let base: Vec<f64> = rs
+            .iter()
+            .map(|r| r.metrics.discounted_base_reward)
+            .collect();
         let mean = base.iter().sum::<f64>() / n;
         let sd = (base.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
         assert!(close(num("base_reward_mean"), mean));
@@ -69,16 +102,25 @@ fn toy_experiment_writes_consistent_results() {
         let sl = rs.iter().filter(|r| r.metrics.success_late).count() as f64 * 100.0 / n;
         assert!(close(num("success_in_time_pct"), sit));
         assert!(close(num("success_late_pct"), sl));
-        let decided: Vec<f64> = rs.iter().filter_map(|r| r.metrics.decision.as_ref().map(|d| d.t as f64)).collect();
+        let decided: Vec<f64> = rs
+            .iter()
+            .filter_map(|r| r.metrics.decision.as_ref().map(|d| d.t as f64))
+            .collect();
         assert_eq!(num("runs_with_decision") as usize, decided.len());
         if !decided.is_empty() {
-            assert!(close(num("steps_to_decide_mean"), decided.iter().sum::<f64>() / decided.len() as f64));
+            assert!(close(
+                num("steps_to_decide_mean"),
+                decided.iter().sum::<f64>() / decided.len() as f64
+            ));
         }
     }
     // `mdh report` rebuilds the same summary from runs.jsonl.
     std::fs::remove_file(dir.join("summary.csv")).unwrap();
     mdh_sim::report(&dir).unwrap();
-    assert_eq!(std::fs::read_to_string(dir.join("summary.csv")).unwrap(), csv);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("summary.csv")).unwrap(),
+        csv
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -90,7 +132,14 @@ fn gamma_pow(g: f64, t: usize) -> f64 {
 fn tiny_vdptrack_runs_with_mm_pf_and_dpw() {
     let dir = scratch("e2e-vdp");
     let spec = spec_of(&vdptrack_tiny_config(dir.to_str().unwrap())).unwrap();
-    let out = mdh_sim::run_experiment(&spec, &RunOptions { threads: 2, ..Default::default() }).unwrap();
+    let out = mdh_sim::run_experiment(
+        &spec,
+        &RunOptions {
+            threads: 2,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(out.records.len(), 4);
     for r in &out.records {
         assert_eq!(r.metrics.steps, 6);

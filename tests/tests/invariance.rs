@@ -12,7 +12,11 @@ fn thread_count_does_not_change_results() {
     let run = |dir: &std::path::Path, threads| {
         mdh_sim::run_experiment(
             &spec,
-            &RunOptions { threads, output: Some(dir.to_path_buf()), ..Default::default() },
+            &RunOptions {
+                threads,
+                output: Some(dir.to_path_buf()),
+                ..Default::default()
+            },
         )
         .unwrap()
     };
@@ -22,10 +26,17 @@ fn thread_count_does_not_change_results() {
     assert_eq!(untimed(&a.records), untimed(&b.records));
     // The planner really searched, and the runs differ from each other.
     assert!(a.records[0].trace.iter().all(|s| s.queries == 60));
-    assert_ne!(untimed(&a.records[..1])[0].trace, untimed(&a.records[1..2])[0].trace);
+    assert_ne!(
+        untimed(&a.records[..1])[0].trace,
+        untimed(&a.records[1..2])[0].trace
+    );
     assert_eq!(
-        std::fs::read_to_string(d1.join("summary.md")).unwrap().replace(|c: char| c.is_ascii_digit(), ""),
-        std::fs::read_to_string(d2.join("summary.md")).unwrap().replace(|c: char| c.is_ascii_digit(), ""),
+        std::fs::read_to_string(d1.join("summary.md"))
+            .unwrap()
+            .replace(|c: char| c.is_ascii_digit(), ""),
+        std::fs::read_to_string(d2.join("summary.md"))
+            .unwrap()
+            .replace(|c: char| c.is_ascii_digit(), ""),
     );
     let _ = std::fs::remove_dir_all(&d1);
     let _ = std::fs::remove_dir_all(&d2);
@@ -38,7 +49,11 @@ fn three_shards_merge_to_the_single_run() {
     let spec = spec_of(&toy_dpw_config("unused", 5)).unwrap();
     let full = mdh_sim::run_experiment(
         &spec,
-        &RunOptions { threads: 2, output: Some(whole.clone()), ..Default::default() },
+        &RunOptions {
+            threads: 2,
+            output: Some(whole.clone()),
+            ..Default::default()
+        },
     )
     .unwrap();
     let mut sizes = Vec::new();
@@ -71,10 +86,12 @@ fn three_shards_merge_to_the_single_run() {
     let merged = mdh_sim::merge(&split).unwrap();
     assert_eq!(untimed(&merged.records), untimed(&full.records));
     let strip = |s: String| {
-        s.lines().map(|l| {
-            // plan_time_ms is the one timing column; drop it and queries/step after it.
-            l.split(',').take(14).collect::<Vec<_>>().join(",")
-        }).collect::<Vec<_>>()
+        s.lines()
+            .map(|l| {
+                // plan_time_ms is the one timing column; drop it and queries/step after it.
+                l.split(',').take(14).collect::<Vec<_>>().join(",")
+            })
+            .collect::<Vec<_>>()
     };
     assert_eq!(
         strip(std::fs::read_to_string(whole.join("summary.csv")).unwrap()),

@@ -29,7 +29,9 @@ fn resume_after_a_torn_write_loses_nothing() {
     assert_eq!(kept_before.len(), 13);
 
     // Without --resume the folder is protected.
-    let err = mdh_sim::run_experiment(&spec, &opts(&cut, false)).unwrap_err().to_string();
+    let err = mdh_sim::run_experiment(&spec, &opts(&cut, false))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("--resume"), "{err}");
 
     let resumed = mdh_sim::run_experiment(&spec, &opts(&cut, true)).unwrap();
@@ -53,7 +55,9 @@ fn resume_after_a_torn_write_loses_nothing() {
         c
     })
     .unwrap();
-    let err = mdh_sim::run_experiment(&other, &opts(&cut, true)).unwrap_err().to_string();
+    let err = mdh_sim::run_experiment(&other, &opts(&cut, true))
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("another config"), "{err}");
     let _ = std::fs::remove_dir_all(&whole);
     let _ = std::fs::remove_dir_all(&cut);
@@ -63,7 +67,11 @@ fn resume_after_a_torn_write_loses_nothing() {
 fn a_corrupt_line_in_the_middle_is_an_error_not_skipped() {
     let dir = scratch("resume-corrupt");
     let spec = spec_of(&toy_config("unused", 3)).unwrap();
-    let opts = RunOptions { output: Some(dir.clone()), resume: true, ..Default::default() };
+    let opts = RunOptions {
+        output: Some(dir.clone()),
+        resume: true,
+        ..Default::default()
+    };
     mdh_sim::run_experiment(&spec, &opts).unwrap();
     let path = dir.join("runs.jsonl");
     let text = std::fs::read_to_string(&path).unwrap();

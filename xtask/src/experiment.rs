@@ -1,6 +1,172 @@
-//! `cargo xtask experiment` (placeholder: arrives with its issue).
+//! `cargo xtask experiment paper|vdptrack|sda [--quick] [--threads N] [--resume]`: the paper's
+//! experiments.
+//!
+//! * `paper`: both problems' Table 1 rows (`configs/vdptrack.json`, `configs/sda.json`, 50 runs
+//!   per row), then writes `docs/experiments/results.md` with our rows beside the paper's, the
+//!   wall time of each experiment and the planning time per step of each row.
+//! * `vdptrack` / `sda`: one of them; prints the comparison and writes it to
+//!   `results/<name>/comparison.md`.
+//! * `--quick`: the `-quick` configs (a few runs); with `paper` the report goes to
+//!   `results/paper-quick.md` instead of the docs.
+//!
+//! Results go to `results/<config name>/` (as `mdh run`); `--resume` continues an interrupted run.
+
+use mdh_sim::{RunOptions, Spec, SummaryRow};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+struct Done {
+    spec: Spec,
+    rows: Vec<SummaryRow>,
+    wall_s: f64,
+    folder: PathBuf,
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+fn run_one(config: &Path, threads: usize, resume: bool) -> Result<Done, String> {
+    let spec = mdh_sim::Config::from_file(config)
+        .map_err(|e| e.to_string())?
+        .validate()
+        .map_err(|e| format!("{}: {e}", config.display()))?;
+    let folder = root().join("results").join(&spec.config.name);
+    eprintln!(
+        "xtask: {} ({} points x {} runs) -> {}",
+        spec.config.name,
+        spec.points.len(),
+        spec.config.runs,
+        folder.display()
+    );
+    let start = Instant::now();
+    let out = mdh_sim::run_experiment(
+        &spec,
+        &RunOptions {
+            threads,
+            resume,
+            quiet: false,
+            output: Some(folder.clone()),
+            ..Default::default()
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let rows = out.summary.ok_or("no summary")?;
+    Ok(Done {
+        spec,
+        rows,
+        wall_s,
+        folder,
+    })
+}
+
+fn section(d: &Done, threads: usize) -> String {
+    let problem = mdh_sim::problem_name(&d.spec);
+    let mut s = format!(
+        "## {} (`configs/{}.json`)\n\n{} runs per row, master seed {}, {} threads; wall time of the \
+         whole experiment {:.0} s ({:.1} min). Results in `{}`.\n\n",
+        d.spec.config.name,
+        d.spec.config.name,
+        d.spec.config.runs,
+        d.spec.config.seed,
+        if threads == 0 {
+            "all".to_string()
+        } else {
+            threads.to_string()
+        },
+        d.wall_s,
+        d.wall_s / 60.0,
+        d.folder.strip_prefix(root()).unwrap_or(&d.folder).display()
+    );
+    s.push_str(&mdh_sim::results::compare_paper(problem, &d.rows));
+    s.push_str("\nOur full table:\n\n");
+    s.push_str(&mdh_sim::results::table(&d.rows));
+    s.push_str(
+        "\nTiming per row (run-seconds = the runs' wall times added up, i.e. single-thread time; \
+         the row's share of the experiment's wall time is about run-seconds / threads):\n\n\
+         | rho_H | run-seconds | planning ms per step | tree queries per step |\n|---|---|---|---|\n",
+    );
+    for r in &d.rows {
+        let _ = writeln!(
+            s,
+            "| {} | {:.0} | {:.1} | {:.0} |",
+            r.label, r.run_seconds, r.plan_time_ms, r.queries_per_step
+        );
+    }
+    s.push('\n');
+    s
+}
 
 /// Entry point of `cargo xtask experiment`.
-pub fn main(_args: &[String]) -> Result<(), String> {
-    Err("not implemented yet".into())
+pub fn main(args: &[String]) -> Result<(), String> {
+    let usage =
+        "usage: cargo xtask experiment paper|vdptrack|sda [--quick] [--threads N] [--resume]";
+    let which = args.first().ok_or(usage)?.as_str();
+    let mut quick = false;
+    let mut resume = false;
+    let mut threads = 0usize;
+    let mut it = args[1..].iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--quick" => quick = true,
+            "--resume" => resume = true,
+            "--threads" => {
+                threads = it
+                    .next()
+                    .and_then(|n| n.parse().ok())
+                    .ok_or("--threads needs a number")?;
+            }
+            other => return Err(format!("unknown option {other:?}; {usage}")),
+        }
+    }
+    let names: &[&str] = match which {
+        "paper" => &["vdptrack", "sda"],
+        "vdptrack" => &["vdptrack"],
+        "sda" => &["sda"],
+        _ => return Err(usage.into()),
+    };
+    let start = Instant::now();
+    let mut done = Vec::new();
+    for n in names {
+        let file = if quick {
+            format!("{n}-quick.json")
+        } else {
+            format!("{n}.json")
+        };
+        let d = run_one(&root().join("configs").join(file), threads, resume)?;
+        let text = section(&d, threads);
+        println!("{text}");
+        std::fs::write(d.folder.join("comparison.md"), &text).map_err(|e| e.to_string())?;
+        done.push(d);
+    }
+    let total = start.elapsed().as_secs_f64();
+    if which == "paper" {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let mut s = format!(
+            "# Results: the paper's Table 1\n\nGenerated by `cargo xtask experiment paper{}` on a \
+             machine with {cores} cores: both problems took {:.0} s ({:.1} min) in total. \
+             Numbers are mean (SEM); base reward is the discounted cumulative base reward with \
+             the true states; steps to decide are averaged over the runs that decided. The last \
+             column is (ours - paper) / sqrt(SEM_ours^2 + SEM_paper^2) for the base reward.\n\n",
+            if quick { " --quick" } else { "" },
+            total,
+            total / 60.0
+        );
+        for d in &done {
+            s.push_str(&section(d, threads));
+        }
+        let path = if quick {
+            root().join("results").join("paper-quick.md")
+        } else {
+            root().join("docs").join("experiments").join("results.md")
+        };
+        std::fs::write(&path, s).map_err(|e| format!("{}: {e}", path.display()))?;
+        eprintln!("xtask: wrote {}", path.display());
+    }
+    Ok(())
 }

@@ -8,7 +8,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "mdh", version, about = "Hypothesis-driven planning experiments (MDH-BMDP)")]
+#[command(
+    name = "mdh",
+    version,
+    about = "Hypothesis-driven planning experiments (MDH-BMDP)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -68,7 +72,9 @@ fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<&str>) -> Result<()
         println!("{}", mdh_sim::results::table(rows));
         if let Some(c) = compare {
             if c != "paper" {
-                return Err(SimError::Usage(format!("--compare {c:?}: only \"paper\" is known")));
+                return Err(SimError::Usage(format!(
+                    "--compare {c:?}: only \"paper\" is known"
+                )));
             }
             println!(
                 "Beside the paper's Table 1:\n\n{}",

@@ -22,13 +22,18 @@ fn config(output: &Path, runs: usize) -> String {
 }
 
 fn lines(p: &Path) -> Vec<String> {
-    std::fs::read_to_string(p).unwrap_or_default().lines().map(String::from).collect()
+    std::fs::read_to_string(p)
+        .unwrap_or_default()
+        .lines()
+        .map(String::from)
+        .collect()
 }
 
 /// A run line without its timing fields.
 fn untimed(line: &str) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_str(line).unwrap();
     v["metrics"]["mean_plan_time_s"] = 0.into();
+    v["wall_time_s"] = 0.into();
     for s in v["trace"].as_array_mut().unwrap() {
         s["plan_time_s"] = 0.into();
     }
@@ -39,7 +44,10 @@ fn keyed(ls: &[String]) -> std::collections::BTreeMap<(u64, u64), serde_json::Va
     ls.iter()
         .map(|l| {
             let v = untimed(l);
-            ((v["point"].as_u64().unwrap(), v["run"].as_u64().unwrap()), v)
+            (
+                (v["point"].as_u64().unwrap(), v["run"].as_u64().unwrap()),
+                v,
+            )
         })
         .collect()
 }
@@ -58,7 +66,13 @@ fn killed_run_resumes_without_losing_finished_runs() {
     std::fs::write(&cfg_ref, config(&reference, runs)).unwrap();
 
     let mut child = Command::new(bin)
-        .args(["run", cfg_killed.to_str().unwrap(), "--threads", "2", "--quiet"])
+        .args([
+            "run",
+            cfg_killed.to_str().unwrap(),
+            "--threads",
+            "2",
+            "--quiet",
+        ])
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
@@ -70,9 +84,20 @@ fn killed_run_resumes_without_losing_finished_runs() {
     child.kill().unwrap();
     child.wait().unwrap();
     let raw = std::fs::read_to_string(&jsonl).unwrap();
-    let complete: Vec<String> = raw.split_inclusive('\n').filter(|l| l.ends_with('\n')).map(|l| l.trim_end().to_string()).collect();
-    assert!(complete.len() >= 100, "the run wrote {} lines before the kill", complete.len());
-    assert!(complete.len() < 2 * runs, "the run finished before it was killed: make it longer");
+    let complete: Vec<String> = raw
+        .split_inclusive('\n')
+        .filter(|l| l.ends_with('\n'))
+        .map(|l| l.trim_end().to_string())
+        .collect();
+    assert!(
+        complete.len() >= 100,
+        "the run wrote {} lines before the kill",
+        complete.len()
+    );
+    assert!(
+        complete.len() < 2 * runs,
+        "the run finished before it was killed: make it longer"
+    );
 
     let status = Command::new(bin)
         .args(["run", cfg_killed.to_str().unwrap(), "--resume", "--quiet"])

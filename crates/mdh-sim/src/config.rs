@@ -24,7 +24,11 @@ pub struct ConfigError {
 
 impl ConfigError {
     /// Builds an error for `field` with `value` and the allowed range `reason`.
-    pub fn new(field: impl Into<String>, value: impl fmt::Display, reason: impl Into<String>) -> Self {
+    pub fn new(
+        field: impl Into<String>,
+        value: impl fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
         Self {
             field: field.into(),
             value: value.to_string(),
@@ -310,7 +314,8 @@ fn field<T: DeserializeOwned>(
 fn short(v: &serde_json::Value) -> String {
     let s = v.to_string();
     if s.len() > 60 {
-        format!("{}...", &s[..s.floor_char_boundary(57)])
+        let cut: String = s.chars().take(57).collect();
+        format!("{cut}...")
     } else {
         s
     }
@@ -327,7 +332,11 @@ impl Config {
         let v: serde_json::Value = serde_json::from_str(text)
             .map_err(|e| ConfigError::new("(file)", "", format!("not valid JSON: {e}")))?;
         let serde_json::Value::Object(mut map) = v else {
-            return Err(ConfigError::new("(file)", short(&v), "must be a JSON object"));
+            return Err(ConfigError::new(
+                "(file)",
+                short(&v),
+                "must be a JSON object",
+            ));
         };
         if let Some(k) = map.keys().find(|k| !FIELDS.contains(&k.as_str())) {
             return Err(ConfigError::new(
@@ -339,11 +348,19 @@ impl Config {
         let m = &mut map;
         Ok(Self {
             name: required(field(m, "name")?, "name", "a name for the experiment")?,
-            problem: required(field(m, "problem")?, "problem", "the problem and its parameters")?,
+            problem: required(
+                field(m, "problem")?,
+                "problem",
+                "the problem and its parameters",
+            )?,
             prior: field(m, "prior")?,
             true_hypothesis: field(m, "true_hypothesis")?.unwrap_or_default(),
             belief: required(field(m, "belief")?, "belief", "the belief updater")?,
-            decision: required(field(m, "decision")?, "decision", "{\"eps\": .., \"tau\": ..}")?,
+            decision: required(
+                field(m, "decision")?,
+                "decision",
+                "{\"eps\": .., \"tau\": ..}",
+            )?,
             sweep: required(field(m, "sweep")?, "sweep", "a list of hypothesis rewards")?,
             planner: required(field(m, "planner")?, "planner", "the planner")?,
             runs: required(field(m, "runs")?, "runs", "runs per sweep point")?,
@@ -390,7 +407,11 @@ impl Config {
                         format!("needs one probability per hypothesis ({n})"),
                     ));
                 }
-                if let Some((i, x)) = p.iter().enumerate().find(|(_, x)| !(x.is_finite() && **x >= 0.0)) {
+                if let Some((i, x)) = p
+                    .iter()
+                    .enumerate()
+                    .find(|(_, x)| !(x.is_finite() && **x >= 0.0))
+                {
                     return Err(ConfigError::new(
                         format!("prior[{i}]"),
                         x,
@@ -428,9 +449,11 @@ impl Config {
         };
         let rule = DecisionRule::new(c.decision.eps, c.decision.tau).map_err(|e| {
             match mdh_core::Error::from(e) {
-                mdh_core::Error::InvalidParameter { field, value, reason } => {
-                    ConfigError::new(format!("decision.{field}"), value, reason)
-                }
+                mdh_core::Error::InvalidParameter {
+                    field,
+                    value,
+                    reason,
+                } => ConfigError::new(format!("decision.{field}"), value, reason),
                 other => ConfigError::new("decision", "", other.to_string()),
             }
         })?;
@@ -480,8 +503,9 @@ impl Config {
                         "must be finite and >= 0",
                     ));
                 }
-                let hypothesis_reward = HypothesisReward::new(kind, *w, rule)
-                    .map_err(|e| ConfigError::new(format!("sweep[{i}].weights[{j}]"), w, e.to_string()))?;
+                let hypothesis_reward = HypothesisReward::new(kind, *w, rule).map_err(|e| {
+                    ConfigError::new(format!("sweep[{i}].weights[{j}]"), w, e.to_string())
+                })?;
                 let index = points.len();
                 let p = SweepPoint {
                     index,
@@ -489,7 +513,10 @@ impl Config {
                     weight: *w,
                     hypothesis_reward,
                 };
-                if points.iter().any(|q: &SweepPoint| q.reward == p.reward && q.weight == p.weight) {
+                if points
+                    .iter()
+                    .any(|q: &SweepPoint| q.reward == p.reward && q.weight == p.weight)
+                {
                     return Err(ConfigError::new(
                         format!("sweep[{i}].weights[{j}]"),
                         w,
@@ -504,7 +531,13 @@ impl Config {
             return Err(ConfigError::new("runs", c.runs, "must be at least 1"));
         }
         let max_steps = match c.max_steps {
-            Some(0) => return Err(ConfigError::new("max_steps", 0, "must be at least 1 (or omitted)")),
+            Some(0) => {
+                return Err(ConfigError::new(
+                    "max_steps",
+                    0,
+                    "must be at least 1 (or omitted)",
+                ));
+            }
             Some(m) => m,
             None => facts.horizon,
         };
@@ -543,7 +576,11 @@ fn check_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
             resample_threshold,
         } => {
             if *particles < 1 {
-                return Err(ConfigError::new("belief.particles", particles, "must be at least 1"));
+                return Err(ConfigError::new(
+                    "belief.particles",
+                    particles,
+                    "must be at least 1",
+                ));
             }
             if !(0.0..=1.0).contains(resample_threshold) {
                 return Err(ConfigError::new(
@@ -555,10 +592,18 @@ fn check_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
         }
         BeliefConfig::Ukf { alpha, beta, kappa } => {
             if !(*alpha > 0.0 && *alpha <= 1.0) {
-                return Err(ConfigError::new("belief.alpha", alpha, "must lie in (0, 1]"));
+                return Err(ConfigError::new(
+                    "belief.alpha",
+                    alpha,
+                    "must lie in (0, 1]",
+                ));
             }
             if !(beta.is_finite() && *beta >= 0.0) {
-                return Err(ConfigError::new("belief.beta", beta, "must be finite and >= 0"));
+                return Err(ConfigError::new(
+                    "belief.beta",
+                    beta,
+                    "must be finite and >= 0",
+                ));
             }
             if !kappa.is_finite() {
                 return Err(ConfigError::new("belief.kappa", kappa, "must be finite"));
@@ -599,24 +644,40 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
                 if x.is_finite() && x > 0.0 {
                     Ok(())
                 } else {
-                    Err(ConfigError::new(format!("planner.{f}"), x, "must be finite and > 0"))
+                    Err(ConfigError::new(
+                        format!("planner.{f}"),
+                        x,
+                        "must be finite and > 0",
+                    ))
                 }
             };
             let unit = |f: &str, x: f64| {
                 if (0.0..=1.0).contains(&x) {
                     Ok(())
                 } else {
-                    Err(ConfigError::new(format!("planner.{f}"), x, "must lie in [0, 1]"))
+                    Err(ConfigError::new(
+                        format!("planner.{f}"),
+                        x,
+                        "must lie in [0, 1]",
+                    ))
                 }
             };
             if o.tree_queries < 1 {
-                return Err(ConfigError::new("planner.tree_queries", o.tree_queries, "must be at least 1"));
+                return Err(ConfigError::new(
+                    "planner.tree_queries",
+                    o.tree_queries,
+                    "must be at least 1",
+                ));
             }
             if let Some(t) = o.max_time_s {
                 pos("max_time_s", t)?;
             }
             if o.depth < 1 {
-                return Err(ConfigError::new("planner.depth", o.depth, "must be at least 1"));
+                return Err(ConfigError::new(
+                    "planner.depth",
+                    o.depth,
+                    "must be at least 1",
+                ));
             }
             if !(o.exploration_constant.is_finite() && o.exploration_constant >= 0.0) {
                 return Err(ConfigError::new(
@@ -630,7 +691,11 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
             pos("k_state", o.k_state)?;
             unit("alpha_state", o.alpha_state)?;
             if !o.init_q.is_finite() {
-                return Err(ConfigError::new("planner.init_q", o.init_q, "must be finite"));
+                return Err(ConfigError::new(
+                    "planner.init_q",
+                    o.init_q,
+                    "must be finite",
+                ));
             }
             if o.keep_tree {
                 return Err(ConfigError::new(
@@ -640,7 +705,11 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
                 ));
             }
             if o.tree_queries >= (1 << 30) {
-                return Err(ConfigError::new("planner.tree_queries", o.tree_queries, "must be below 2^30"));
+                return Err(ConfigError::new(
+                    "planner.tree_queries",
+                    o.tree_queries,
+                    "must be below 2^30",
+                ));
             }
             check_rollout(&o.rollout, actions)
         }

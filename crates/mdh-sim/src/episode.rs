@@ -218,12 +218,12 @@ where
     let mut probs_at_decision = b.decision().map(|_| b.hypothesis_probs());
 
     let (mut disc, mut total, mut discount) = (0.0, 0.0, 1.0);
-    let (mut plan_changes, mut plan_time, mut queries, mut recoveries) = (0usize, 0.0, 0u64, 0usize);
+    let (mut plan_changes, mut plan_time, mut queries, mut recoveries) =
+        (0usize, 0.0, 0u64, 0usize);
     let mut steps = 0usize;
     while steps < setup.max_steps && !world.is_terminal(&s) {
         let t = b.t();
-        let mut plan_rng =
-            rng_from_seed(derive_seed(setup.seed, &[stream::PLANNER, steps as u64]));
+        let mut plan_rng = rng_from_seed(derive_seed(setup.seed, &[stream::PLANNER, steps as u64]));
         let (a, info) = planner.action(&b, &mut plan_rng)?;
         let tr = world.step(&s, &a, &mut world_rng);
         check_finite("base reward", t, tr.reward)?;

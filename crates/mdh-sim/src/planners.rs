@@ -62,11 +62,7 @@ impl<B, A: Clone> FixedPlanner<B, A> {
 impl<B, A: Clone> Planner for FixedPlanner<B, A> {
     type Belief = B;
     type Action = A;
-    fn action<R: Rng + ?Sized>(
-        &mut self,
-        _: &B,
-        _: &mut R,
-    ) -> mdh_core::Result<(A, PlanInfo<A>)> {
+    fn action<R: Rng + ?Sized>(&mut self, _: &B, _: &mut R) -> mdh_core::Result<(A, PlanInfo<A>)> {
         Ok((self.action.clone(), empty_info()))
     }
 }

@@ -34,7 +34,9 @@ struct Chart {
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// About five round tick values covering `[lo, hi]`.
@@ -67,7 +69,13 @@ fn fmt_tick(v: f64) -> String {
 
 impl Chart {
     fn new(title: &str, xlabel: &str, ylabel: &str, x: (f64, f64), y: (f64, f64)) -> Self {
-        let pad = |(a, b): (f64, f64)| if (b - a).abs() < 1e-12 { (a - 1.0, b + 1.0) } else { (a, b) };
+        let pad = |(a, b): (f64, f64)| {
+            if (b - a).abs() < 1e-12 {
+                (a - 1.0, b + 1.0)
+            } else {
+                (a, b)
+            }
+        };
         let mut c = Self {
             svg: String::new(),
             w: 720.0,
@@ -148,7 +156,11 @@ impl Chart {
         let _ = writeln!(
             self.svg,
             "<polyline points=\"{d}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"{width}\" stroke-opacity=\"{opacity}\"{}/>",
-            if dash { " stroke-dasharray=\"6 4\"" } else { "" }
+            if dash {
+                " stroke-dasharray=\"6 4\""
+            } else {
+                ""
+            }
         );
     }
     fn bar(&mut self, x0: f64, x1: f64, y: f64, color: &str) {
@@ -222,28 +234,54 @@ fn true_prob(r: &RunRecord, probs: &[f64]) -> f64 {
 pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) -> String {
     let n = rows.len() as f64;
     let mut c = Chart::new(
-        &format!("{}: hypothesis probabilities at decision, success rates", spec.config.name),
+        &format!(
+            "{}: hypothesis probabilities at decision, success rates",
+            spec.config.name
+        ),
         "sweep point",
         "probability / success rate",
         (-0.5, n - 0.5),
         (0.0, 1.0),
     );
-    let items = ["P(true) at decision", "P(others) at decision", "success in time", "success late"];
+    let items = [
+        "P(true) at decision",
+        "P(others) at decision",
+        "success in time",
+        "success late",
+    ];
     for (k, row) in rows.iter().enumerate() {
         let rs: Vec<_> = records.iter().filter(|r| r.point == row.point).collect();
         let pt: Vec<f64> = rs
             .iter()
-            .filter_map(|r| r.metrics.probs_at_decision.as_ref().map(|p| true_prob(r, p)))
+            .filter_map(|r| {
+                r.metrics
+                    .probs_at_decision
+                    .as_ref()
+                    .map(|p| true_prob(r, p))
+            })
             .collect();
         let po: Vec<f64> = rs
             .iter()
-            .filter_map(|r| r.metrics.probs_at_decision.as_ref().map(|p| 1.0 - true_prob(r, p)))
+            .filter_map(|r| {
+                r.metrics
+                    .probs_at_decision
+                    .as_ref()
+                    .map(|p| 1.0 - true_prob(r, p))
+            })
             .collect();
         let vals = [
             MeanSem::of(&pt),
             MeanSem::of(&po),
-            MeanSem { mean: row.success_in_time_pct / 100.0, sem: 0.0, n: 0 },
-            MeanSem { mean: row.success_late_pct / 100.0, sem: 0.0, n: 0 },
+            MeanSem {
+                mean: row.success_in_time_pct / 100.0,
+                sem: 0.0,
+                n: 0,
+            },
+            MeanSem {
+                mean: row.success_late_pct / 100.0,
+                sem: 0.0,
+                n: 0,
+            },
         ];
         let x = k as f64;
         for (j, v) in vals.iter().enumerate() {
@@ -258,7 +296,11 @@ pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) ->
     let th = spec.rule.threshold();
     c.polyline(&[(-0.5, th), (n - 0.5, th)], "black", 1.5, 1.0, true);
     c.text_at(n - 0.5, th + 0.015, &format!("1 - eps = {th}"), "end");
-    let legend: Vec<(String, &str)> = items.iter().zip(COLORS).map(|(s, c)| (s.to_string(), *c)).collect();
+    let legend: Vec<(String, &str)> = items
+        .iter()
+        .zip(COLORS)
+        .map(|(s, c)| (s.to_string(), *c))
+        .collect();
     c.legend(&legend);
     c.finish()
 }
@@ -266,7 +308,10 @@ pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) ->
 /// The mean `b_H[true]` at each step `0..=max_t` of the runs of one point (the prior at 0; a run
 /// that ended early keeps its last value).
 pub fn mean_true_probability(spec: &Spec, records: &[RunRecord], point: usize) -> Vec<f64> {
-    let rs: Vec<_> = records.iter().filter(|r| r.point == point && !r.trace.is_empty()).collect();
+    let rs: Vec<_> = records
+        .iter()
+        .filter(|r| r.point == point && !r.trace.is_empty())
+        .collect();
     let len = rs.iter().map(|r| r.trace.len()).max().unwrap_or(0);
     (0..=len)
         .map(|t| {
@@ -281,17 +326,31 @@ pub fn mean_true_probability(spec: &Spec, records: &[RunRecord], point: usize) -
                     }
                 })
                 .sum();
-            if rs.is_empty() { 0.0 } else { s / rs.len() as f64 }
+            if rs.is_empty() {
+                0.0
+            } else {
+                s / rs.len() as f64
+            }
         })
         .collect()
 }
 
 /// Plot 2: mean probability of the true hypothesis against time, one line per sweep point.
 pub fn true_probability_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) -> String {
-    let lines: Vec<Vec<f64>> = rows.iter().map(|r| mean_true_probability(spec, records, r.point)).collect();
-    let tmax = lines.iter().map(|l| l.len().saturating_sub(1)).max().unwrap_or(1) as f64;
+    let lines: Vec<Vec<f64>> = rows
+        .iter()
+        .map(|r| mean_true_probability(spec, records, r.point))
+        .collect();
+    let tmax = lines
+        .iter()
+        .map(|l| l.len().saturating_sub(1))
+        .max()
+        .unwrap_or(1) as f64;
     let mut c = Chart::new(
-        &format!("{}: mean probability of the true hypothesis", spec.config.name),
+        &format!(
+            "{}: mean probability of the true hypothesis",
+            spec.config.name
+        ),
         "step t",
         "mean b_H[true]",
         (0.0, tmax.max(1.0)),
@@ -318,7 +377,10 @@ pub fn true_probability_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRec
 /// Plot 3: every run's `b_H` traces at one sweep point, true hypothesis (blue) against the others
 /// (red).
 pub fn traces_plot(spec: &Spec, row: &SummaryRow, records: &[RunRecord]) -> String {
-    let rs: Vec<_> = records.iter().filter(|r| r.point == row.point && !r.trace.is_empty()).collect();
+    let rs: Vec<_> = records
+        .iter()
+        .filter(|r| r.point == row.point && !r.trace.is_empty())
+        .collect();
     let tmax = rs.iter().map(|r| r.trace.len()).max().unwrap_or(1) as f64;
     let mut c = Chart::new(
         &format!("{}: b_H traces, {}", spec.config.name, row.label),
@@ -330,21 +392,39 @@ pub fn traces_plot(spec: &Spec, row: &SummaryRow, records: &[RunRecord]) -> Stri
     for r in &rs {
         for h in 0..spec.hypotheses {
             let mut pts = vec![(0.0, spec.prior[h])];
-            pts.extend(r.trace.iter().enumerate().map(|(t, s)| ((t + 1) as f64, s.hypothesis_probs[h])));
-            let (color, op) = if h == r.metrics.true_hypothesis { (COLORS[0], 0.6) } else { (COLORS[1], 0.3) };
+            pts.extend(
+                r.trace
+                    .iter()
+                    .enumerate()
+                    .map(|(t, s)| ((t + 1) as f64, s.hypothesis_probs[h])),
+            );
+            let (color, op) = if h == r.metrics.true_hypothesis {
+                (COLORS[0], 0.6)
+            } else {
+                (COLORS[1], 0.3)
+            };
             c.polyline(&pts, color, 1.0, op, false);
         }
     }
     let th = spec.rule.threshold();
     c.polyline(&[(0.0, th), (tmax, th)], "black", 1.0, 1.0, true);
-    c.legend(&[("true hypothesis".into(), COLORS[0]), ("other hypotheses".into(), COLORS[1])]);
+    c.legend(&[
+        ("true hypothesis".into(), COLORS[0]),
+        ("other hypotheses".into(), COLORS[1]),
+    ]);
     c.finish()
 }
 
 /// Plot 4: base reward (mean, SEM) against success in time, one point per sweep point.
 pub fn tradeoff_plot(spec: &Spec, rows: &[SummaryRow]) -> String {
-    let lo = rows.iter().map(|r| r.base_reward.mean - r.base_reward.sem).fold(f64::INFINITY, f64::min);
-    let hi = rows.iter().map(|r| r.base_reward.mean + r.base_reward.sem).fold(f64::NEG_INFINITY, f64::max);
+    let lo = rows
+        .iter()
+        .map(|r| r.base_reward.mean - r.base_reward.sem)
+        .fold(f64::INFINITY, f64::min);
+    let hi = rows
+        .iter()
+        .map(|r| r.base_reward.mean + r.base_reward.sem)
+        .fold(f64::NEG_INFINITY, f64::max);
     let pad = 0.1 * (hi - lo).max(1e-6);
     let mut c = Chart::new(
         &format!("{}: base reward against success in time", spec.config.name),
@@ -372,13 +452,22 @@ pub fn write_plots(
     records: &[RunRecord],
 ) -> Result<Vec<PathBuf>, crate::SimError> {
     let mut out = vec![
-        (folder.join("decision.svg"), decision_plot(spec, rows, records)),
+        (
+            folder.join("decision.svg"),
+            decision_plot(spec, rows, records),
+        ),
         (folder.join("tradeoff.svg"), tradeoff_plot(spec, rows)),
     ];
     if records.iter().any(|r| !r.trace.is_empty()) {
-        out.push((folder.join("true_probability.svg"), true_probability_plot(spec, rows, records)));
+        out.push((
+            folder.join("true_probability.svg"),
+            true_probability_plot(spec, rows, records),
+        ));
         for row in rows {
-            out.push((folder.join(format!("traces-{}.svg", row.point)), traces_plot(spec, row, records)));
+            out.push((
+                folder.join(format!("traces-{}.svg", row.point)),
+                traces_plot(spec, row, records),
+            ));
         }
     }
     let mut paths = Vec::new();

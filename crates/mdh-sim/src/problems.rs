@@ -2,22 +2,22 @@
 //! validated config, and tell the loop how to label actions, summarise observations and detect
 //! plan changes. Everything algorithmic lives in the other crates; this is glue.
 
+use crate::config::RolloutConfig;
 use crate::config::{BeliefConfig, ConfigError, PlannerConfig, ProblemFacts, Spec};
 use crate::episode::{EpisodeHooks, EpisodeMetrics, EpisodeSetup, StepObserver, StepRecord};
 use crate::planners::{FixedPlanner, RandomPlanner};
 use crate::toy::{ToyModel, ToyParams, ToyUpdater};
 use crate::{SimError, episode::TraceRecorder, run_episode};
-use crate::config::RolloutConfig;
 use mdh_belief::{ParticleFilterConfig, UkfConfig, gm_ukf, mm_pf};
-use sda::{Sda, SdaAction, SdaObservation, SdaParams};
 use mdh_core::{
-    ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Mdp, Pomdp, ValueEstimate, RandomPolicy, StateRollout,
-    Updater,
+    ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Mdp, Pomdp, RandomPolicy, StateRollout,
+    Updater, ValueEstimate,
 };
 use mdh_planner::{Dpw, DpwConfig};
+use sda::{Sda, SdaAction, SdaObservation, SdaParams};
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
 use vdptrack::{VdpObservation, VdpTrack, VdpTrackParams};
-use serde::{Deserialize, Serialize};
 
 /// The problem of an experiment and its parameters (tagged by `type`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -86,7 +86,9 @@ impl ProblemConfig {
                 belief_name(other),
                 "vdptrack supports only \"particle_filter\" (MM-PF)",
             )),
-            (Self::Sda(_), BeliefConfig::Ukf { .. } | BeliefConfig::ParticleFilter { .. }) => Ok(()),
+            (Self::Sda(_), BeliefConfig::Ukf { .. } | BeliefConfig::ParticleFilter { .. }) => {
+                Ok(())
+            }
             (Self::Sda(_), other) => Err(ConfigError::new(
                 "belief.type",
                 belief_name(other),
@@ -107,19 +109,39 @@ pub fn belief_name(b: &BeliefConfig) -> &'static str {
 
 fn validate_toy(p: &ToyParams) -> Result<ProblemFacts, ConfigError> {
     if p.horizon < 1 {
-        return Err(ConfigError::new("problem.horizon", p.horizon, "must be at least 1"));
+        return Err(ConfigError::new(
+            "problem.horizon",
+            p.horizon,
+            "must be at least 1",
+        ));
     }
     if !(p.discount > 0.0 && p.discount <= 1.0) {
-        return Err(ConfigError::new("problem.discount", p.discount, "must lie in (0, 1]"));
+        return Err(ConfigError::new(
+            "problem.discount",
+            p.discount,
+            "must lie in (0, 1]",
+        ));
     }
     if p.rewards.is_empty() {
-        return Err(ConfigError::new("problem.rewards", "[]", "needs one reward per action (at least one)"));
+        return Err(ConfigError::new(
+            "problem.rewards",
+            "[]",
+            "needs one reward per action (at least one)",
+        ));
     }
     if let Some((i, r)) = p.rewards.iter().enumerate().find(|(_, r)| !r.is_finite()) {
-        return Err(ConfigError::new(format!("problem.rewards[{i}]"), r, "must be finite"));
+        return Err(ConfigError::new(
+            format!("problem.rewards[{i}]"),
+            r,
+            "must be finite",
+        ));
     }
     if p.p_one.is_empty() {
-        return Err(ConfigError::new("problem.p_one", "[]", "needs one row per hypothesis (at least one)"));
+        return Err(ConfigError::new(
+            "problem.p_one",
+            "[]",
+            "needs one row per hypothesis (at least one)",
+        ));
     }
     for (i, row) in p.p_one.iter().enumerate() {
         if row.len() != p.rewards.len() {
@@ -129,7 +151,11 @@ fn validate_toy(p: &ToyParams) -> Result<ProblemFacts, ConfigError> {
                 format!("needs one probability per action ({})", p.rewards.len()),
             ));
         }
-        if let Some((j, x)) = row.iter().enumerate().find(|(_, x)| !(**x > 0.0 && **x < 1.0)) {
+        if let Some((j, x)) = row
+            .iter()
+            .enumerate()
+            .find(|(_, x)| !(**x > 0.0 && **x < 1.0))
+        {
             return Err(ConfigError::new(
                 format!("problem.p_one[{i}][{j}]"),
                 x,
@@ -205,9 +231,7 @@ pub fn check_decision(problem: &ProblemConfig, eps: f64, tau: usize) -> Result<(
             return Err(ConfigError::new(
                 "decision.eps",
                 eps,
-                format!(
-                    "must equal 1 - problem.params.decision_probability = {p_eps}"
-                ),
+                format!("must equal 1 - problem.params.decision_probability = {p_eps}"),
             ));
         }
         let steps = c.params.deadline_step();
@@ -215,9 +239,7 @@ pub fn check_decision(problem: &ProblemConfig, eps: f64, tau: usize) -> Result<(
             return Err(ConfigError::new(
                 "decision.tau",
                 tau,
-                format!(
-                    "must equal the steps within problem.params.decision_deadline_s ({steps})"
-                ),
+                format!("must equal the steps within problem.params.decision_deadline_s ({steps})"),
             ));
         }
     }
@@ -296,13 +318,25 @@ pub fn run_problem_episode(
                 .map(|i| ToyUpdater::new(ToyModel::new(p, i)))
                 .collect();
             let bmdp = MdhBmdp::new(updaters, spec.prior.clone(), reward)?;
-            Ok(episode(&bmdp, &spec.config.planner, &ToyHooks, setup, trace)?)
+            Ok(episode(
+                &bmdp,
+                &spec.config.planner,
+                &ToyHooks,
+                setup,
+                trace,
+            )?)
         }
         ProblemConfig::Vdptrack(c) => {
             let models = VdpTrack::hypotheses(&c.params, &c.ooi_mus)?;
             let pf = particle_config(&spec.config.belief)?;
             let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?;
-            Ok(episode(&bmdp, &spec.config.planner, &VdpHooks, setup, trace)?)
+            Ok(episode(
+                &bmdp,
+                &spec.config.planner,
+                &VdpHooks,
+                setup,
+                trace,
+            )?)
         }
         ProblemConfig::Sda(c) => {
             let models = Sda::hypotheses(&c.params)?;
@@ -344,7 +378,9 @@ where
     let mut none = ();
     let obs: &mut dyn StepObserver = if trace { &mut rec } else { &mut none };
     let metrics = match planner {
-        PlannerConfig::Random => run_episode(bmdp, &mut RandomPlanner::new(bmdp), hooks, setup, obs)?,
+        PlannerConfig::Random => {
+            run_episode(bmdp, &mut RandomPlanner::new(bmdp), hooks, setup, obs)?
+        }
         PlannerConfig::Fixed { action } => {
             let a = nth_action(bmdp.updaters()[0].model(), *action)?;
             run_episode(bmdp, &mut FixedPlanner::new(a), hooks, setup, obs)?

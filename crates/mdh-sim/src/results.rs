@@ -23,7 +23,11 @@ impl MeanSem {
     pub fn of(xs: &[f64]) -> Self {
         let n = xs.len();
         if n == 0 {
-            return Self { mean: 0.0, sem: 0.0, n };
+            return Self {
+                mean: 0.0,
+                sem: 0.0,
+                n,
+            };
         }
         let mean = xs.iter().sum::<f64>() / n as f64;
         let sem = if n < 2 {
@@ -65,6 +69,8 @@ pub struct SummaryRow {
     pub plan_time_ms: f64,
     /// Mean tree queries per step.
     pub queries_per_step: f64,
+    /// Sum of the runs' wall-clock times in seconds (CPU-seconds of the row on one thread each).
+    pub run_seconds: f64,
     /// Success in time percent by true hypothesis (`None` where no run had that truth).
     pub success_in_time_by_truth: Vec<Option<f64>>,
 }
@@ -76,19 +82,35 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
         .map(|p| {
             let rs: Vec<&RunRecord> = records.iter().filter(|r| r.point == p.index).collect();
             let n = rs.len();
-            let pct = |k: usize| if n == 0 { 0.0 } else { 100.0 * k as f64 / n as f64 };
-            let base: Vec<f64> = rs.iter().map(|r| r.metrics.discounted_base_reward).collect();
+            let pct = |k: usize| {
+                if n == 0 {
+                    0.0
+                } else {
+                    100.0 * k as f64 / n as f64
+                }
+            };
+            let base: Vec<f64> = rs
+                .iter()
+                .map(|r| r.metrics.discounted_base_reward)
+                .collect();
             let decide: Vec<f64> = rs
                 .iter()
                 .filter_map(|r| r.metrics.decision.as_ref().map(|d| d.t as f64))
                 .collect();
             let changes: Vec<f64> = rs.iter().map(|r| r.metrics.plan_changes as f64).collect();
             let mean = |f: &dyn Fn(&RunRecord) -> f64| {
-                if n == 0 { 0.0 } else { rs.iter().map(|r| f(r)).sum::<f64>() / n as f64 }
+                if n == 0 {
+                    0.0
+                } else {
+                    rs.iter().map(|r| f(r)).sum::<f64>() / n as f64
+                }
             };
             let by_truth = (0..spec.hypotheses)
                 .map(|h| {
-                    let of_h: Vec<_> = rs.iter().filter(|r| r.metrics.true_hypothesis == h).collect();
+                    let of_h: Vec<_> = rs
+                        .iter()
+                        .filter(|r| r.metrics.true_hypothesis == h)
+                        .collect();
                     (!of_h.is_empty()).then(|| {
                         100.0 * of_h.iter().filter(|r| r.metrics.success_in_time).count() as f64
                             / of_h.len() as f64
@@ -109,6 +131,7 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
                 plan_changes: MeanSem::of(&changes),
                 plan_time_ms: 1e3 * mean(&|r| r.metrics.mean_plan_time_s),
                 queries_per_step: mean(&|r| r.metrics.mean_queries),
+                run_seconds: rs.iter().map(|r| r.wall_time_s).sum(),
                 success_in_time_by_truth: by_truth,
             }
         })
@@ -198,7 +221,11 @@ pub fn table(rows: &[SummaryRow]) -> String {
             r.label,
             r.runs,
             ms(&r.base_reward, 2),
-            if r.runs_with_decision == 0 { "n/a".into() } else { ms(&r.steps_to_decide, 2) },
+            if r.runs_with_decision == 0 {
+                "n/a".into()
+            } else {
+                ms(&r.steps_to_decide, 2)
+            },
             r.runs_with_decision,
             r.success_in_time_pct,
             r.success_late_pct,
@@ -230,13 +257,69 @@ pub struct PaperRow {
 
 /// The paper's Table 1.
 pub const PAPER_TABLE1: &[PaperRow] = &[
-    PaperRow { problem: "vdptrack", reward: "none", weight: 0.0, base_reward: (52.9, 0.84), steps_to_decide: Some((30.5, 2.94)), success_in_time_pct: 34.0, success_late_pct: 62.0 },
-    PaperRow { problem: "vdptrack", reward: "resolution_time", weight: 50.0, base_reward: (51.3, 0.83), steps_to_decide: Some((12.2, 0.85)), success_in_time_pct: 84.0, success_late_pct: 84.0 },
-    PaperRow { problem: "vdptrack", reward: "resolution_time", weight: 75.0, base_reward: (50.1, 0.74), steps_to_decide: Some((12.1, 0.81)), success_in_time_pct: 86.0, success_late_pct: 88.0 },
-    PaperRow { problem: "vdptrack", reward: "entropy", weight: 50.0, base_reward: (46.0, 0.66), steps_to_decide: Some((14.2, 1.11)), success_in_time_pct: 76.0, success_late_pct: 80.0 },
-    PaperRow { problem: "sda", reward: "none", weight: 0.0, base_reward: (0.0, 0.0), steps_to_decide: None, success_in_time_pct: 0.0, success_late_pct: 0.0 },
-    PaperRow { problem: "sda", reward: "resolution_time", weight: 150.0, base_reward: (-8.2, 0.27), steps_to_decide: Some((14.3, 0.93)), success_in_time_pct: 90.0, success_late_pct: 90.0 },
-    PaperRow { problem: "sda", reward: "entropy", weight: 150.0, base_reward: (-13.6, 0.23), steps_to_decide: Some((13.2, 1.18)), success_in_time_pct: 80.0, success_late_pct: 80.0 },
+    PaperRow {
+        problem: "vdptrack",
+        reward: "none",
+        weight: 0.0,
+        base_reward: (52.9, 0.84),
+        steps_to_decide: Some((30.5, 2.94)),
+        success_in_time_pct: 34.0,
+        success_late_pct: 62.0,
+    },
+    PaperRow {
+        problem: "vdptrack",
+        reward: "resolution_time",
+        weight: 50.0,
+        base_reward: (51.3, 0.83),
+        steps_to_decide: Some((12.2, 0.85)),
+        success_in_time_pct: 84.0,
+        success_late_pct: 84.0,
+    },
+    PaperRow {
+        problem: "vdptrack",
+        reward: "resolution_time",
+        weight: 75.0,
+        base_reward: (50.1, 0.74),
+        steps_to_decide: Some((12.1, 0.81)),
+        success_in_time_pct: 86.0,
+        success_late_pct: 88.0,
+    },
+    PaperRow {
+        problem: "vdptrack",
+        reward: "entropy",
+        weight: 50.0,
+        base_reward: (46.0, 0.66),
+        steps_to_decide: Some((14.2, 1.11)),
+        success_in_time_pct: 76.0,
+        success_late_pct: 80.0,
+    },
+    PaperRow {
+        problem: "sda",
+        reward: "none",
+        weight: 0.0,
+        base_reward: (0.0, 0.0),
+        steps_to_decide: None,
+        success_in_time_pct: 0.0,
+        success_late_pct: 0.0,
+    },
+    PaperRow {
+        problem: "sda",
+        reward: "resolution_time",
+        weight: 150.0,
+        base_reward: (-8.2, 0.27),
+        steps_to_decide: Some((14.3, 0.93)),
+        success_in_time_pct: 90.0,
+        success_late_pct: 90.0,
+    },
+    PaperRow {
+        problem: "sda",
+        reward: "entropy",
+        weight: 150.0,
+        base_reward: (-13.6, 0.23),
+        steps_to_decide: Some((13.2, 1.18)),
+        success_in_time_pct: 80.0,
+        success_late_pct: 80.0,
+    },
 ];
 
 /// Our rows beside the paper's Table 1 rows of `problem`: each paper row, then ours for the same
@@ -246,7 +329,10 @@ pub fn compare_paper(problem: &str, rows: &[SummaryRow]) -> String {
         "| rho_H | source | base reward | steps to decide | success in time % | success late % | base diff / combined SEM |\n\
          |---|---|---|---|---|---|---|\n",
     );
-    let paper: Vec<_> = PAPER_TABLE1.iter().filter(|p| p.problem == problem).collect();
+    let paper: Vec<_> = PAPER_TABLE1
+        .iter()
+        .filter(|p| p.problem == problem)
+        .collect();
     if paper.is_empty() {
         return format!("(the paper's Table 1 has no rows for problem {problem:?})\n");
     }
@@ -260,7 +346,10 @@ pub fn compare_paper(problem: &str, rows: &[SummaryRow]) -> String {
             "| {label} | paper | {:.1} ({:.2}) | {steps} | {:.0} | {:.0} | |",
             p.base_reward.0, p.base_reward.1, p.success_in_time_pct, p.success_late_pct
         );
-        match rows.iter().find(|r| r.reward == p.reward && r.weight == p.weight) {
+        match rows
+            .iter()
+            .find(|r| r.reward == p.reward && r.weight == p.weight)
+        {
             Some(r) => {
                 let comb = (r.base_reward.sem.powi(2) + p.base_reward.1.powi(2)).sqrt();
                 let diff = if comb > 0.0 {
@@ -273,7 +362,11 @@ pub fn compare_paper(problem: &str, rows: &[SummaryRow]) -> String {
                     "| {label} | ours ({} runs) | {} | {} | {:.0} | {:.0} | {diff} |",
                     r.runs,
                     ms(&r.base_reward, 2),
-                    if r.runs_with_decision == 0 { "n/a".into() } else { ms(&r.steps_to_decide, 2) },
+                    if r.runs_with_decision == 0 {
+                        "n/a".into()
+                    } else {
+                        ms(&r.steps_to_decide, 2)
+                    },
                     r.success_in_time_pct,
                     r.success_late_pct
                 );

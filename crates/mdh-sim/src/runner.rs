@@ -4,10 +4,10 @@
 //! A unit's seed is `derive_seed(master, [point, run])`: it depends on nothing else, so results
 //! are identical whatever the thread count, the shard split or the order of completion.
 
+use crate::SimError;
 use crate::config::Spec;
 use crate::episode::{EpisodeMetrics, EpisodeSetup, StepRecord};
 use crate::problems::run_problem_episode;
-use crate::SimError;
 use mdh_core::derive_seed;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
@@ -43,6 +43,9 @@ pub struct RunRecord {
     pub metrics: EpisodeMetrics,
     /// Per-step trace (empty when the config's `record_trace` is false).
     pub trace: Vec<StepRecord>,
+    /// Wall-clock time of the whole episode in seconds (non-deterministic).
+    #[serde(default)]
+    pub wall_time_s: f64,
 }
 
 impl RunRecord {
@@ -59,6 +62,7 @@ impl RunRecord {
     pub fn without_timings(&self) -> Self {
         let mut r = self.clone();
         r.metrics.mean_plan_time_s = 0.0;
+        r.wall_time_s = 0.0;
         for s in &mut r.trace {
             s.plan_time_s = 0.0;
         }
@@ -140,6 +144,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, SimError> {
         max_steps: spec.max_steps,
     };
     let p = &spec.points[unit.point];
+    let start = std::time::Instant::now();
     let (metrics, trace) = run_problem_episode(spec, unit.point, &setup, spec.config.record_trace)
         .map_err(|e| SimError::Run {
             point: unit.point,
@@ -156,6 +161,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, SimError> {
         seed,
         metrics,
         trace,
+        wall_time_s: start.elapsed().as_secs_f64(),
     })
 }
 
@@ -283,9 +289,7 @@ pub fn execute(
             if first_error.is_some() {
                 continue;
             }
-            let outcome = result.and_then(|r| {
-                observers.iter_mut().try_for_each(|o| o.on_run(&r))
-            });
+            let outcome = result.and_then(|r| observers.iter_mut().try_for_each(|o| o.on_run(&r)));
             if let Err(e) = outcome {
                 stop.store(true, std::sync::atomic::Ordering::Relaxed);
                 first_error = Some(e);
@@ -341,7 +345,8 @@ pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, SimError> 
                         .write(true)
                         .open(path)
                         .map_err(|e| SimError::io(path, e))?;
-                    f.set_len(good_end as u64).map_err(|e| SimError::io(path, e))?;
+                    f.set_len(good_end as u64)
+                        .map_err(|e| SimError::io(path, e))?;
                 }
                 break;
             }
