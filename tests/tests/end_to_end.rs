@@ -158,3 +158,50 @@ fn tiny_vdptrack_runs_with_mm_pf_and_dpw() {
     assert_eq!(rows.len(), 2);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn tiny_sda_counts_plan_changes_and_its_base_reward_is_their_discounted_cost() {
+    let dir = scratch("e2e-sda");
+    let c = serde_json::json!({
+        "name": "sda-tiny",
+        "problem": { "type": "sda" },
+        "belief": { "type": "ukf", "alpha": 1.0, "beta": 2.0, "kappa": 0.0 },
+        "decision": { "eps": 0.2, "tau": 26 },
+        "sweep": [ { "reward": "entropy", "weights": [150] } ],
+        "planner": { "type": "random" },
+        "runs": 2,
+        "seed": 3,
+        "max_steps": 12,
+        "output": dir.to_str().unwrap()
+    });
+    let spec = spec_of(&c).unwrap();
+    let out = mdh_sim::run_experiment(&spec, &RunOptions::default()).unwrap();
+    let gamma: f64 = 0.95;
+    let mut changes = 0;
+    for r in &out.records {
+        let m = &r.metrics;
+        assert_eq!(m.steps, 12);
+        let flagged: Vec<bool> = r.trace.iter().map(|s| s.plan_change.unwrap()).collect();
+        assert_eq!(m.plan_changes, flagged.iter().filter(|f| **f).count());
+        // SDA's base reward is -1 per plan change, so the discounted base reward is their cost.
+        let cost: f64 = flagged
+            .iter()
+            .enumerate()
+            .map(|(t, f)| if *f { -gamma.powi(t as i32) } else { 0.0 })
+            .sum();
+        assert!(
+            close(cost, m.discounted_base_reward),
+            "{cost} vs {}",
+            m.discounted_base_reward
+        );
+        // Keeping the nominal plan never counts as a change.
+        for s in &r.trace {
+            if s.action == "nominal" {
+                assert_eq!(s.plan_change, Some(false));
+            }
+        }
+        changes += m.plan_changes;
+    }
+    assert!(changes > 0, "a random planner re-tasks sensors sometimes");
+    let _ = std::fs::remove_dir_all(&dir);
+}

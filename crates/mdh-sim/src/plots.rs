@@ -477,3 +477,31 @@ pub fn write_plots(
     }
     Ok(paths)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_round_and_cover_the_range() {
+        assert_eq!(
+            ticks(0.0, 1.0),
+            vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]
+        );
+        let t = ticks(-3.0, 47.0);
+        assert_eq!(t.first(), Some(&0.0));
+        assert!(t.windows(2).all(|w| (w[1] - w[0] - 10.0).abs() < 1e-9));
+        assert_eq!(fmt_tick(0.6000000000000001), "0.6");
+        assert_eq!(fmt_tick(40.0), "40");
+    }
+
+    #[test]
+    fn chart_maps_the_corners() {
+        let c = Chart::new("t", "x", "y", (0.0, 10.0), (0.0, 1.0));
+        assert_eq!(c.px(0.0), c.left);
+        assert_eq!(c.px(10.0), c.w - c.right);
+        assert_eq!(c.py(0.0), c.h - c.bottom);
+        assert_eq!(c.py(1.0), c.top);
+        assert!(esc("a<b&c").contains("&lt;") && esc("a<b&c").contains("&amp;"));
+    }
+}

@@ -378,3 +378,34 @@ pub fn compare_paper(problem: &str, rows: &[SummaryRow]) -> String {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mean_and_sem_by_hand() {
+        let m = MeanSem::of(&[1.0, 2.0, 3.0, 6.0]);
+        assert_eq!(m.mean, 3.0);
+        // sample variance (4 + 1 + 0 + 9) / 3 = 14/3; SEM = sqrt(14/3 / 4)
+        assert!((m.sem - (14.0f64 / 12.0).sqrt()).abs() < 1e-15);
+        assert_eq!(MeanSem::of(&[]).mean, 0.0);
+        assert_eq!(MeanSem::of(&[5.0]).sem, 0.0);
+    }
+
+    #[test]
+    fn paper_table_has_every_row() {
+        assert_eq!(
+            PAPER_TABLE1
+                .iter()
+                .filter(|r| r.problem == "vdptrack")
+                .count(),
+            4
+        );
+        assert_eq!(
+            PAPER_TABLE1.iter().filter(|r| r.problem == "sda").count(),
+            3
+        );
+        assert!(compare_paper("toy", &[]).contains("no rows"));
+    }
+}

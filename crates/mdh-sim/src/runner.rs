@@ -414,3 +414,29 @@ pub fn dedupe_checked(spec: &Spec, records: Vec<RunRecord>) -> Result<Vec<RunRec
     }
     Ok(seen.into_values().collect())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shard_parsing_and_membership() {
+        assert_eq!(Shard::parse("2/3").unwrap(), Shard { index: 2, count: 3 });
+        for bad in ["0/3", "4/3", "1/0", "x/2", "3", "1/2/3"] {
+            assert!(Shard::parse(bad).is_err(), "{bad}");
+        }
+        let s = Shard { index: 2, count: 3 };
+        let mine: Vec<usize> = (0..9).filter(|k| s.contains(*k)).collect();
+        assert_eq!(mine, vec![1, 4, 7]);
+        assert_eq!(s.file_name(), "runs-shard-2-of-3.jsonl");
+        assert_eq!(Shard::ALL.file_name(), "runs.jsonl");
+    }
+
+    #[test]
+    fn unit_seeds_are_distinct_and_pure() {
+        let a = unit_seed(1, Unit { point: 0, run: 1 });
+        assert_eq!(a, unit_seed(1, Unit { point: 0, run: 1 }));
+        assert_ne!(a, unit_seed(1, Unit { point: 1, run: 0 }));
+        assert_ne!(a, unit_seed(2, Unit { point: 0, run: 1 }));
+    }
+}
