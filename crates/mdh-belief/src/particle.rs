@@ -10,8 +10,10 @@
 //!    ESS carry the observation's full information), and the resampled ancestors are propagated
 //!    straight into the new particle vector, so no state is ever cloned.
 //! 2. **Propagate** each (ancestor) particle with the model's generative transition.
-//! 3. **Weight** in log space: `ln w'_j = ln w_j + ln p(o | s_j, a, s'_j)`, max-subtracted before
-//!    exponentiation, then normalised. The prior weights are kept when no resampling happened.
+//! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
+//!    `w'_j = w_j exp(ll_j - max_k ll_k)`, then normalised; the prior weights are kept (multiplied
+//!    into) when no resampling happened. (Should that sum be subnormal, because the particles that
+//!    explain `o` best have tiny prior weights, the weighting is redone on `ln w_j + ll_j`.)
 //! 4. **Marginal likelihood**: `ln p(o | b, a) = ln sum_j w_j p(o | s_j, a, s'_j)` with the
 //!    normalised prior weights (the standard SIR estimate), which is the logsumexp of step 3.
 //!
@@ -316,42 +318,43 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
             ));
         }
         let m = &self.model;
+        let resample = self.needs_resampling(b.ess, n);
+        let inv_n = 1.0 / n as f64;
+        let prior_weight = |j: usize| if resample { inv_n } else { b.weights[j] };
         let mut particles = Vec::with_capacity(n);
-        // First the log prior weights, then (in place) the log posterior weights, finally the
-        // normalised posterior weights.
-        let mut log_w = Vec::with_capacity(n);
-        let mut prior = Vec::with_capacity(n);
+        // ln p(o | s_j, a, s'_j), or -inf where unusable; its buffer later holds the cumulative
+        // table of the posterior.
+        let mut ll = Vec::with_capacity(n);
         let mut expected_reward = 0.0;
-        let mut max_lw = f64::NEG_INFINITY;
+        // The largest log-likelihood among particles with positive prior weight.
+        let mut max_ll = f64::NEG_INFINITY;
 
         let mut add = |s: &P::State, w: f64, rng: &mut R| {
             let sp = m.transition(s, a, rng);
-            let ll = m.observation_log_likelihood(s, a, &sp, o);
+            let l = m.observation_log_likelihood(s, a, &sp, o);
             expected_reward += w * m.belief_reward(s, a, &sp, o);
             // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
-            let lw = if ll.is_finite() && w > 0.0 {
-                w.ln() + ll
+            let l = if l.is_finite() && w > 0.0 {
+                l
             } else {
                 f64::NEG_INFINITY
             };
-            max_lw = max_lw.max(lw);
-            log_w.push(lw);
-            prior.push(w);
+            max_ll = max_ll.max(l);
+            ll.push(l);
             particles.push(sp);
         };
 
-        if self.needs_resampling(b.ess, n) {
+        if resample {
             // Systematic resampling streamed in order: u_j = (u0 + j) / n are sorted, so the
             // ancestor index only moves forward through the cumulative table.
             let u0: f64 = rng.random();
-            let w = 1.0 / n as f64;
             let mut k = 0;
             for j in 0..n {
-                let u = (u0 + j as f64) * w;
+                let u = (u0 + j as f64) * inv_n;
                 while k + 1 < n && b.cumulative[k] <= u {
                     k += 1;
                 }
-                add(&b.particles[k], w, rng);
+                add(&b.particles[k], inv_n, rng);
             }
         } else {
             for (s, &w) in b.particles.iter().zip(&b.weights) {
@@ -360,20 +363,17 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
         }
 
         if !expected_reward.is_finite() {
-            return Err(Error::Filter {
-                hypothesis: None,
-                message: format!(
-                    "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
-                ),
-            });
+            return Err(Error::filter(format!(
+                "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
+            )));
         }
 
-        if max_lw == f64::NEG_INFINITY {
+        if max_ll == f64::NEG_INFINITY {
             // Depletion: keep the propagated particles with their prior weights.
             let mut belief = ParticleBelief {
                 particles,
-                weights: prior,
-                cumulative: Vec::new(),
+                weights: (0..n).map(prior_weight).collect(),
+                cumulative: ll,
                 ess: 0.0,
             };
             if !belief.normalise() {
@@ -387,20 +387,51 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
             });
         }
 
-        for lw in &mut log_w {
-            *lw = (*lw - max_lw).exp();
+        // w'_j = w_j exp(ll_j - max ll): no logarithm of the prior weights is needed, and the sum
+        // is at least the prior weight of the best-explaining particle.
+        let mut weights = Vec::with_capacity(n);
+        let mut sum = 0.0;
+        if resample {
+            for &l in &ll {
+                let w = (l - max_ll).exp();
+                sum += w;
+                weights.push(w);
+            }
+            sum *= inv_n;
+        } else {
+            for (&l, &w0) in ll.iter().zip(&b.weights) {
+                let w = w0 * (l - max_ll).exp();
+                sum += w;
+                weights.push(w);
+            }
         }
-        // The maximum term is exp(0) = 1, so the sum lies in [1, n].
-        let sum: f64 = log_w.iter().sum();
-        let log_marginal_likelihood = max_lw + sum.ln();
+        let mut log_marginal_likelihood = max_ll + sum.ln();
+        if sum < f64::MIN_POSITIVE {
+            // The particles that explain o best had (sub)normal-tiny prior weights: redo the
+            // weighting fully in log space, max-subtracted over ln w_j + ll_j.
+            let lw = |j: usize| prior_weight(j).ln() + ll[j];
+            let max_lw = (0..n).map(lw).fold(f64::NEG_INFINITY, f64::max);
+            weights.clear();
+            let mut s = 0.0;
+            for j in 0..n {
+                let w = (lw(j) - max_lw).exp();
+                s += w;
+                weights.push(w);
+            }
+            log_marginal_likelihood = max_lw + s.ln();
+        }
         let mut belief = ParticleBelief {
             particles,
-            weights: log_w,
-            cumulative: prior,
+            weights,
+            cumulative: ll,
             ess: 0.0,
         };
-        // Reuses the prior-weight buffer for the cumulative table.
-        belief.normalise();
+        // Reuses the log-likelihood buffer for the cumulative table.
+        if !belief.normalise() || !log_marginal_likelihood.is_finite() {
+            return Err(Error::filter(format!(
+                "posterior weights could not be normalised (ln p(o) = {log_marginal_likelihood})"
+            )));
+        }
         Ok(Update {
             belief,
             log_marginal_likelihood,

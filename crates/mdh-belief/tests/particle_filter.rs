@@ -344,3 +344,26 @@ fn one_step_matches_the_kalman_filter() {
         u.expected_reward
     );
 }
+
+/// The best-explaining particle has a subnormal prior weight: the log-space fallback keeps the
+/// posterior and the marginal likelihood exact.
+#[test]
+fn tiny_prior_weights_of_the_best_particles_are_handled() {
+    let pf = ParticleFilter::new(Static::new(0.0), cfg(2, 0.0)).unwrap();
+    let tiny = 1e-310; // subnormal
+    let b = ParticleBelief::from_weighted(vec![0.0, 40.0], vec![1.0, tiny]).unwrap();
+    let u = pf.update(&b, &(), &40.0, &mut rng_from_seed(10)).unwrap();
+    assert_eq!(u.recovery, None);
+    // ln(1 * e^{-800} + tiny * e^0) with tiny = 1e-310 ~ e^{-713.8}: the second term dominates.
+    let l0 = -0.5 * 40.0f64 * 40.0;
+    let l1 = tiny.ln();
+    let mx = l0.max(l1);
+    let exact = mx + ((l0 - mx).exp() + (l1 - mx).exp()).ln();
+    assert!(
+        (u.log_marginal_likelihood - exact).abs() < 1e-9,
+        "{} vs {exact}",
+        u.log_marginal_likelihood
+    );
+    let w1 = 1.0 / (1.0 + (l0 - l1).exp());
+    assert!((u.belief.weights()[1] - w1).abs() < 1e-12);
+}
