@@ -46,17 +46,17 @@ fn bench_dpw(c: &mut Criterion) {
             0.5,
         ),
         (
-            "table1_depth20_k4_a0.1",
+            "table1_depth20_k2_a0.1",
             VdpTrackParams::table1(),
             20,
-            4.0,
+            2.0,
             0.1,
         ),
         (
-            "box05_depth20_k4_a0.1",
+            "box05_depth20_k2_a0.1",
             VdpTrackParams::box05(),
             20,
-            4.0,
+            2.0,
             0.1,
         ),
     ] {
