@@ -136,7 +136,8 @@ pub struct Outcome {
 pub const CONFIG_FILE: &str = "config.json";
 
 fn write_atomic(path: &Path, text: &str) -> Result<(), SimError> {
-    let tmp = path.with_extension("tmp");
+    // A per-process temporary name: shards of a cluster job may write the same file at once.
+    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
     std::fs::write(&tmp, text).map_err(|e| SimError::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| SimError::io(path, e))
 }

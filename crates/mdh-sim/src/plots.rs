@@ -291,7 +291,7 @@ pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) ->
                 c.error_bar(x0 + 0.1, v);
             }
         }
-        c.text_at(x, -0.0 + 0.02, &row.label, "middle");
+        c.text_at(x, 0.96, &row.label, "middle");
     }
     let th = spec.rule.threshold();
     c.polyline(&[(-0.5, th), (n - 0.5, th)], "black", 1.5, 1.0, true);
