@@ -30,9 +30,13 @@ enum Command {
         /// Run only share I of N of the (sweep point, run) units, into runs-shard-I-of-N.jsonl.
         #[arg(long)]
         shard: Option<String>,
-        /// Skip finished runs in the output folder (a torn last line is redone).
-        #[arg(long)]
+        /// Skip finished runs in the output folder (a torn last line is redone). This is the
+        /// default: seeds fix every run, so finished runs of the same config never need redoing.
+        #[arg(long, conflicts_with = "fresh")]
         resume: bool,
+        /// Delete this shard's runs file in the output folder first and run everything again.
+        #[arg(long)]
+        fresh: bool,
         /// Output folder (overrides the config's `output`).
         #[arg(long)]
         output: Option<PathBuf>,
@@ -95,7 +99,8 @@ fn main_inner() -> Result<(), SimError> {
             config,
             threads,
             shard,
-            resume,
+            resume: _,
+            fresh,
             output,
             quiet,
             compare,
@@ -108,10 +113,20 @@ fn main_inner() -> Result<(), SimError> {
             let opts = RunOptions {
                 threads,
                 shard,
-                resume,
+                resume: true,
                 quiet,
                 output,
             };
+            if fresh {
+                let folder = opts
+                    .output
+                    .clone()
+                    .unwrap_or_else(|| PathBuf::from(&spec.config.output));
+                let runs = folder.join(shard.file_name());
+                if runs.exists() {
+                    std::fs::remove_file(&runs).map_err(|e| SimError::io(&runs, e))?;
+                }
+            }
             let start = std::time::Instant::now();
             let out = mdh_sim::run_experiment(&spec, &opts)?;
             eprintln!(
