@@ -5,6 +5,7 @@
 //! * `pf/update/250`: one hypothesis' particle filter alone.
 //! * `pf_overhead/update/{weighted,resampled}`: 250 particles of a model that costs almost
 //!   nothing, i.e. the filter's own bookkeeping (with and without resampling the prior).
+//! * `model/{rk4,transition,likelihood}`: the model's per-particle parts.
 //! * `gm_ukf/update/{1,3}`: the full GM-UKF update (6-D state, 3-D range measurement) with 1 and 3
 //!   hypotheses.
 #![allow(missing_docs)]
@@ -52,24 +53,25 @@ impl VdpTrack {
         }
     }
 
-    fn deriv(&self, s: &S6) -> S6 {
-        let mut d = S6::zeros();
-        for i in 0..3 {
-            let (x, y) = (s[2 * i], s[2 * i + 1]);
-            d[2 * i] = self.mu[i] * (x - x * x * x * (1.0 / 3.0) - y);
-            d[2 * i + 1] = x * self.inv_mu[i];
-        }
-        d
-    }
-
+    /// RK4 with `SUBSTEPS` substeps on the whole 6-vector. (A per-object scalar version measured
+    /// about 30% slower: the four stages are a dependent chain, and the vector form uses SIMD.)
     fn rk4(&self, s: &S6) -> S6 {
+        let deriv = |s: &S6| {
+            let mut d = S6::zeros();
+            for i in 0..3 {
+                let (x, y) = (s[2 * i], s[2 * i + 1]);
+                d[2 * i] = self.mu[i] * (x - x * x * x * (1.0 / 3.0) - y);
+                d[2 * i + 1] = x * self.inv_mu[i];
+            }
+            d
+        };
         let h = DT / SUBSTEPS as f64;
         let mut s = *s;
         for _ in 0..SUBSTEPS {
-            let k1 = self.deriv(&s);
-            let k2 = self.deriv(&(s + k1 * (0.5 * h)));
-            let k3 = self.deriv(&(s + k2 * (0.5 * h)));
-            let k4 = self.deriv(&(s + k3 * h));
+            let k1 = deriv(&s);
+            let k2 = deriv(&(s + k1 * (0.5 * h)));
+            let k3 = deriv(&(s + k2 * (0.5 * h)));
+            let k4 = deriv(&(s + k3 * h));
             s += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
         }
         s
@@ -286,6 +288,24 @@ fn bench_pf_overhead(c: &mut Criterion) {
     group.finish();
 }
 
+/// The model's parts per particle, to see where an MM-PF update spends its time.
+fn bench_model_parts(c: &mut Criterion) {
+    let m = VdpTrack::new(1.4);
+    let mut rng = rng_from_seed(15);
+    let s = m.initial_state(&mut rng);
+    let sp = m.transition(&s, &(), &mut rng);
+    let o = m.observation(&s, &(), &sp, &mut rng);
+    let mut group = c.benchmark_group("model");
+    group.bench_function("rk4", |bench| bench.iter(|| m.rk4(black_box(&s))));
+    group.bench_function("transition", |bench| {
+        bench.iter(|| m.transition(black_box(&s), &(), &mut rng))
+    });
+    group.bench_function("likelihood", |bench| {
+        bench.iter(|| m.observation_log_likelihood(&s, &(), black_box(&sp), black_box(&o)))
+    });
+    group.finish();
+}
+
 fn bench_gm_ukf(c: &mut Criterion) {
     let mut group = c.benchmark_group("gm_ukf/update");
     for n in [1, 3] {
@@ -315,6 +335,6 @@ criterion_group! {
         .sample_size(30)
         .warm_up_time(std::time::Duration::from_millis(500))
         .measurement_time(std::time::Duration::from_secs(2));
-    targets = bench_mm_pf, bench_pf_overhead, bench_gm_ukf
+    targets = bench_mm_pf, bench_pf_overhead, bench_model_parts, bench_gm_ukf
 }
 criterion_main!(benches);

@@ -13,7 +13,8 @@
 //! covariance, the gain from a Cholesky solve of `S` (never an explicit inverse), and
 //! `ln N(y; 0, S)` from the same factor. The log-likelihood of the observation is the sum over the
 //! blocks (zero blocks: a pure prediction with log-likelihood 0). Covariances are symmetrised
-//! after every step.
+//! after every step. The update's expected reward is `sum_i Wm_i belief_reward(X_i, a, f(X_i), o)`
+//! over the prior's sigma points `X_i` and their noise-free transitions.
 //!
 //! **Positive definiteness.** When a Cholesky factorisation fails, the filter adds diagonal jitter
 //! `eps I`, starting at `eps = 1e-10 * max(mean |diag|, 1e-300)` and growing tenfold for at most
