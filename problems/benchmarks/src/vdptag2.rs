@@ -216,6 +216,8 @@ pub struct VdpTag2 {
     /// likelihood.
     log_norm: f64,
     log_norm_active: f64,
+    /// `1 / mu` (the field's `x / mu` without a division in the hot loop).
+    inv_mu: f64,
 }
 
 impl Default for VdpTag2 {
@@ -234,6 +236,7 @@ impl VdpTag2 {
         Ok(Self {
             log_norm: params.meas_std.ln() + LN_SQRT_2PI,
             log_norm_active: params.active_meas_std.ln() + LN_SQRT_2PI,
+            inv_mu: 1.0 / params.mu,
             params,
             substeps,
         })
@@ -246,8 +249,12 @@ impl VdpTag2 {
 
     /// The Van der Pol field `(mu (x - x^3/3 - y), x / mu)`.
     pub fn vdp_field(&self, p: Vector2<f64>) -> Vector2<f64> {
+        const THIRD: f64 = 1.0 / 3.0;
         let mu = self.params.mu;
-        Vector2::new(mu * (p.x - p.x * p.x * p.x / 3.0 - p.y), p.x / mu)
+        Vector2::new(
+            mu * (p.x - p.x * p.x * p.x * THIRD - p.y),
+            p.x * self.inv_mu,
+        )
     }
 
     /// One classical RK4 step of length `dt` along the field.
@@ -257,7 +264,8 @@ impl VdpTag2 {
         let k2 = self.vdp_field(p + k1 * (h / 2.0));
         let k3 = self.vdp_field(p + k2 * (h / 2.0));
         let k4 = self.vdp_field(p + k3 * h);
-        p + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0)
+        const SIXTH: f64 = 1.0 / 6.0;
+        p + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h * SIXTH)
     }
 
     /// The noise-free target position after one decision step (`step_size / dt` RK4 steps).
@@ -278,6 +286,39 @@ impl VdpTag2 {
     /// The index (0..8) of the beam containing the direction `rel`: beam `i` covers
     /// `(45 i, 45 (i + 1)]` degrees (a zero vector falls in beam 7).
     pub fn active_beam(rel: Vector2<f64>) -> usize {
+        // The octant by sign and magnitude comparisons (no atan2), with VDPTag2.jl's half-open
+        // sectors: e.g. exactly 45 degrees is beam 0, exactly 0 degrees is beam 7.
+        let (x, y) = (rel.x, rel.y);
+        if y > 0.0 {
+            if x > 0.0 {
+                if y <= x { 0 } else { 1 }
+            } else if x == 0.0 {
+                1
+            } else if y >= -x {
+                2
+            } else {
+                3
+            }
+        } else if y < 0.0 {
+            if x < 0.0 {
+                if -y <= -x { 4 } else { 5 }
+            } else if x == 0.0 {
+                5
+            } else if -y >= x {
+                6
+            } else {
+                7
+            }
+        } else if x < 0.0 || (x == 0.0 && x.is_sign_negative()) {
+            3 // exactly 180 degrees (atan2(0, -0) = pi as well)
+        } else {
+            7 // exactly 0 degrees, or the zero vector (angle 0 -> 360)
+        }
+    }
+
+    /// [`Self::active_beam`] written with `atan2`, as VDPTag2.jl (the reference for the tests).
+    #[cfg(test)]
+    fn active_beam_atan2(rel: Vector2<f64>) -> usize {
         let mut angle = rel.y.atan2(rel.x);
         while angle <= 0.0 {
             angle += 2.0 * PI;
@@ -468,6 +509,28 @@ mod tests {
         assert_eq!(at(-46.0), 6);
         assert_eq!(VdpTag2::active_beam(Vector2::new(1.0, 0.0)), 7); // angle 0 -> 360 degrees
         assert_eq!(VdpTag2::active_beam(Vector2::new(0.0, 1.0)), 1); // exactly 90 -> (45, 90]
+        // The comparison version agrees with the atan2 reference on the axes, the diagonals, zero
+        // and random directions.
+        let mut pts = vec![Vector2::zeros()];
+        for x in [-1.0, -0.0, 0.0, 1.0, 2.0] {
+            for y in [-2.0, -1.0, -0.0, 0.0, 1.0] {
+                pts.push(Vector2::new(x, y));
+            }
+        }
+        let mut rng = rng_from_seed(12);
+        for _ in 0..20_000 {
+            pts.push(Vector2::new(
+                rng.random::<f64>() * 2.0 - 1.0,
+                rng.random::<f64>() * 2.0 - 1.0,
+            ));
+        }
+        for p in pts {
+            assert_eq!(
+                VdpTag2::active_beam(p),
+                VdpTag2::active_beam_atan2(p),
+                "{p:?}"
+            );
+        }
     }
 
     #[test]
