@@ -205,3 +205,57 @@ fn tiny_sda_counts_plan_changes_and_its_base_reward_is_their_discounted_cost() {
     assert!(changes > 0, "a random planner re-tasks sensors sometimes");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn loop_posterior_matches_bayes_on_the_recorded_observations() {
+    // Fixed action 1 on the toy problem: b_H after t steps is prior x prod_k p_i(o_k),
+    // renormalised, computed here from the trace's observations alone.
+    let dir = scratch("e2e-bayes");
+    let mut c = toy_config(dir.to_str().unwrap(), 5);
+    c["planner"] = serde_json::json!({"type": "fixed", "action": 1});
+    let spec = spec_of(&c).unwrap();
+    let out = mdh_sim::run_experiment(&spec, &RunOptions::default()).unwrap();
+    let p_one = [0.2, 0.5, 0.8];
+    for r in &out.records {
+        let mut w = [1.0 / 3.0; 3];
+        for s in &r.trace {
+            assert_eq!(s.action, "1");
+            let o = s.observation.as_bool().unwrap();
+            for (wi, p) in w.iter_mut().zip(p_one) {
+                *wi *= if o { p } else { 1.0 - p };
+            }
+            let z: f64 = w.iter().sum();
+            for (wi, got) in w.iter().zip(&s.hypothesis_probs) {
+                assert!(
+                    (wi / z - got).abs() < 1e-12,
+                    "{:?} vs {:?}",
+                    w,
+                    s.hypothesis_probs
+                );
+            }
+            // The fixed action's base reward is 0.4 every step.
+            assert_eq!(s.base_reward, 0.4);
+        }
+    }
+    // Observations follow the true hypothesis: over all runs and steps, the frequency of `true`
+    // under each truth is within 4 standard errors of its p_one.
+    for h in 0..3 {
+        let obs: Vec<bool> = out
+            .records
+            .iter()
+            .filter(|r| r.metrics.true_hypothesis == h)
+            .flat_map(|r| r.trace.iter().map(|s| s.observation.as_bool().unwrap()))
+            .collect();
+        if obs.len() < 12 {
+            continue;
+        }
+        let f = obs.iter().filter(|o| **o).count() as f64 / obs.len() as f64;
+        let se = (p_one[h] * (1.0 - p_one[h]) / obs.len() as f64).sqrt();
+        assert!(
+            (f - p_one[h]).abs() < 4.0 * se,
+            "truth {h}: {f} vs {}",
+            p_one[h]
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

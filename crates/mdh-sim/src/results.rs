@@ -409,3 +409,53 @@ mod tests {
         assert!(compare_paper("toy", &[]).contains("no rows"));
     }
 }
+
+#[cfg(test)]
+mod compare_tests {
+    use super::*;
+
+    #[test]
+    fn comparison_reports_the_difference_in_combined_sems() {
+        let row = SummaryRow {
+            point: 0,
+            label: "none".into(),
+            reward: "none".into(),
+            weight: 0.0,
+            runs: 50,
+            // 52.9 - 2 * sqrt(0.84^2 + 0.84^2) = 52.9 - 2.376: a -2.0 SEM difference.
+            base_reward: MeanSem {
+                mean: 52.9 - 2.0 * (2.0f64 * 0.84 * 0.84).sqrt(),
+                sem: 0.84,
+                n: 50,
+            },
+            steps_to_decide: MeanSem {
+                mean: 20.0,
+                sem: 1.0,
+                n: 40,
+            },
+            runs_with_decision: 40,
+            success_in_time_pct: 50.0,
+            success_late_pct: 60.0,
+            plan_changes: MeanSem {
+                mean: 0.0,
+                sem: 0.0,
+                n: 50,
+            },
+            plan_time_ms: 1.0,
+            queries_per_step: 1000.0,
+            run_seconds: 1.0,
+            success_in_time_by_truth: vec![],
+        };
+        let s = compare_paper("vdptrack", &[row]);
+        assert!(
+            s.contains("| none | paper | 52.9 (0.84) | 30.5 (2.94) | 34 | 62 |"),
+            "{s}"
+        );
+        assert!(
+            s.contains("| none | ours (50 runs) | 50.52 (0.84) | 20.00 (1.00) | 50 | 60 | -2.0 |"),
+            "{s}"
+        );
+        // Rows of the paper that the sweep lacks are listed as such.
+        assert_eq!(s.matches("(not in this sweep)").count(), 3);
+    }
+}
