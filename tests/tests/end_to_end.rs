@@ -239,7 +239,7 @@ fn loop_posterior_matches_bayes_on_the_recorded_observations() {
     }
     // Observations follow the true hypothesis: over all runs and steps, the frequency of `true`
     // under each truth is within 4 standard errors of its p_one.
-    for h in 0..3 {
+    for (h, &p) in p_one.iter().enumerate() {
         let obs: Vec<bool> = out
             .records
             .iter()
