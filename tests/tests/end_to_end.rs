@@ -250,12 +250,8 @@ fn loop_posterior_matches_bayes_on_the_recorded_observations() {
             continue;
         }
         let f = obs.iter().filter(|o| **o).count() as f64 / obs.len() as f64;
-        let se = (p_one[h] * (1.0 - p_one[h]) / obs.len() as f64).sqrt();
-        assert!(
-            (f - p_one[h]).abs() < 4.0 * se,
-            "truth {h}: {f} vs {}",
-            p_one[h]
-        );
+        let se = (p * (1.0 - p) / obs.len() as f64).sqrt();
+        assert!((f - p).abs() < 4.0 * se, "truth {h}: {f} vs {p}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
