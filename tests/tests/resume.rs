@@ -82,3 +82,30 @@ fn a_corrupt_line_in_the_middle_is_an_error_not_skipped() {
     assert!(err.contains("line 3"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_folder_grows_when_runs_is_raised() {
+    let grown = scratch("grow");
+    let direct = scratch("grow-direct");
+    let opts = |dir: &std::path::Path| RunOptions {
+        resume: true,
+        output: Some(dir.to_path_buf()),
+        ..Default::default()
+    };
+    let small = spec_of(&toy_config("unused", 3)).unwrap();
+    let big = spec_of(&toy_config("unused", 5)).unwrap();
+    assert_eq!(small.hash, big.hash, "the hash ignores runs");
+    mdh_sim::run_experiment(&small, &opts(&grown)).unwrap();
+    let out = mdh_sim::run_experiment(&big, &opts(&grown)).unwrap();
+    assert_eq!((out.ran, out.skipped), (4 * 2, 4 * 3));
+    let reference = mdh_sim::run_experiment(&big, &opts(&direct)).unwrap();
+    assert_eq!(untimed(&out.records), untimed(&reference.records));
+    // Lowering runs summarises the first runs only, and runs nothing.
+    let fewer = spec_of(&toy_config("unused", 2)).unwrap();
+    let out = mdh_sim::run_experiment(&fewer, &opts(&grown)).unwrap();
+    assert_eq!(out.ran, 0);
+    assert_eq!(out.records.len(), 4 * 2);
+    assert!(out.records.iter().all(|r| r.run < 2));
+    let _ = std::fs::remove_dir_all(&grown);
+    let _ = std::fs::remove_dir_all(&direct);
+}

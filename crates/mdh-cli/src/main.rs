@@ -40,6 +40,9 @@ enum Command {
         /// Output folder (overrides the config's `output`).
         #[arg(long)]
         output: Option<PathBuf>,
+        /// Runs per sweep point (overrides the config's `runs`; a folder can be grown later).
+        #[arg(long)]
+        runs: Option<usize>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -102,10 +105,15 @@ fn main_inner() -> Result<(), SimError> {
             resume: _,
             fresh,
             output,
+            runs,
             quiet,
             compare,
         } => {
-            let spec = load(&config)?;
+            let mut cfg = mdh_sim::Config::from_file(&config)?;
+            if let Some(n) = runs {
+                cfg.runs = n;
+            }
+            let spec = cfg.validate()?;
             let shard = match shard {
                 Some(s) => Shard::parse(&s)?,
                 None => Shard::ALL,

@@ -701,7 +701,8 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
                 return Err(ConfigError::new(
                     "planner.keep_tree",
                     true,
-                    "tree reuse across steps is not wired into the loop yet; use false",
+                    "tree reuse is not wired into the loop (with continuous observations the real \
+                     next belief never matches a tree child); use false",
                 ));
             }
             if o.tree_queries >= (1 << 30) {
@@ -716,11 +717,13 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
     }
 }
 
-/// FNV-1a (64 bit) of the config's JSON without its output folder: two configs with the same hash
-/// produce the same runs.
+/// FNV-1a (64 bit) of the config's JSON without its output folder and run count: two configs with
+/// the same hash produce the same run for the same (point, run), so a folder can be grown by
+/// raising `runs`.
 pub fn config_hash(c: &Config) -> String {
     let mut c = c.clone();
     c.output.clear();
+    c.runs = 0;
     let text = serde_json::to_string(&c).unwrap_or_default();
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in text.bytes() {

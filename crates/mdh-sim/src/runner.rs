@@ -378,8 +378,8 @@ pub fn run_files(folder: &Path) -> Result<Vec<PathBuf>, SimError> {
     Ok(files)
 }
 
-/// Reads and checks a line stream against the spec (hash, point range, seed) and drops duplicate
-/// units (keeping the first; a duplicate with different content is an error).
+/// Checks records against the spec (hash, point range), keeps those with `run < runs`, and drops
+/// duplicate units (keeping the first; a duplicate with different content is an error).
 pub fn dedupe_checked(spec: &Spec, records: Vec<RunRecord>) -> Result<Vec<RunRecord>, SimError> {
     let mut seen: std::collections::BTreeMap<Unit, RunRecord> = Default::default();
     for r in records {
@@ -390,14 +390,18 @@ pub fn dedupe_checked(spec: &Spec, records: Vec<RunRecord>) -> Result<Vec<RunRec
                 r.point, r.run, r.config_hash, spec.hash
             )));
         }
-        if r.point >= spec.points.len() || r.run >= spec.config.runs {
+        if r.point >= spec.points.len() {
             return Err(SimError::Mismatch(format!(
-                "run (point {}, run {}) is outside the config's {} points x {} runs",
+                "run (point {}, run {}) is outside the config's {} sweep points",
                 r.point,
                 r.run,
-                spec.points.len(),
-                spec.config.runs
+                spec.points.len()
             )));
+        }
+        // Runs beyond the config's count belong to a larger experiment of the same config (the
+        // hash ignores `runs`): not part of this summary.
+        if r.run >= spec.config.runs {
+            continue;
         }
         match seen.get(&r.unit()) {
             Some(prev) if prev.without_timings() != r.without_timings() => {
