@@ -3,7 +3,7 @@
 //! change of b_H is Monte-Carlo noise of the per-hypothesis particle filters. Run in release:
 //!
 //! ```sh
-//! cargo run --release -p vdptrack --example drift -- [episodes]
+//! cargo run --release -p vdptrack --example drift -- [episodes] [table1|box05]
 //! ```
 //!
 //! For each particle count and fixed action, prints the mean over episodes of max(b_H) at the end
@@ -17,31 +17,50 @@ use vdptrack::{PAPER_OOI_MUS, VdpTrack, VdpTrackParams};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let episodes: u64 = std::env::args().nth(1).map_or(Ok(20), |a| a.parse())?;
-    let params = VdpTrackParams::table1();
+    let params = match std::env::args().nth(2).as_deref() {
+        None | Some("table1") => VdpTrackParams::table1(),
+        Some("box05") => VdpTrackParams::box05(),
+        Some(other) => return Err(format!("preset must be table1 or box05, got {other}").into()),
+    };
     let models = VdpTrack::hypotheses(&params, &PAPER_OOI_MUS)?;
     let rule = DecisionRule::new(0.2, 30)?;
     let reward = HypothesisReward::new(HypothesisRewardKind::None, 0.0, rule)?;
     println!("truth H1, {episodes} episodes of 75 steps with a fixed action");
-    for particles in [250, 1000, 4000] {
+    for particles in [250, 1000] {
         let config = ParticleFilterConfig {
             particles,
             ..ParticleFilterConfig::default()
         };
         let mdp = mm_pf(models.clone(), config, vec![1.0 / 3.0; 3], reward)?;
-        for a in [0usize, 1, 2] {
+        // Fixed object 1, 2 or 3; (3) object 1 until step 30, then object 3; (4) object 1 with a
+        // single look at object 2 at step 2.
+        for policy in 0..5usize {
             let (mut max_sum, mut decided, mut correct, mut t_sum) = (0.0, 0, 0, 0);
+            let (mut final_correct, mut depletions) = (0, 0);
             for ep in 0..episodes {
                 let model = &models[0];
                 let mut rng = rng_from_seed(derive_seed(7, &[ep]));
                 let mut s = model.initial_state(&mut rng);
                 let mut b = mdp.initial_belief(&mut rng)?;
                 while !model.is_terminal(&s) {
+                    let a = match policy {
+                        3 if s.t < 30 => 0,
+                        3 => 2,
+                        4 if s.t == 2 => 1,
+                        4 => 0,
+                        k => k,
+                    };
                     let tr = model.step(&s, &a, &mut rng);
-                    b = mdp.update(&b, &a, &tr.observation, &mut rng)?.0;
+                    let (bn, info) = mdp.update(&b, &a, &tr.observation, &mut rng)?;
+                    depletions += info.recoveries.len();
+                    b = bn;
                     s = tr.next_state;
                 }
                 let p = b.hypothesis_probs();
                 max_sum += p.iter().cloned().fold(0.0, f64::max);
+                if p[0] >= 0.8 {
+                    final_correct += 1;
+                }
                 if let Some(d) = b.decision() {
                     decided += 1;
                     correct += usize::from(d.hypothesis == 0);
@@ -49,8 +68,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             println!(
-                "particles {particles:>5}, always object {}: mean final max b_H {:.2}, decided {decided}/{episodes} (correct {correct}, mean step {:.1})",
-                a + 1,
+                "particles {particles:>5}, {}: mean final max b_H {:.2}, decided {decided}/{episodes} (correct {correct}, mean step {:.1}), final b_H(truth) >= 0.8 in {final_correct}, depletions {depletions}",
+                [
+                    "always object 1",
+                    "always object 2",
+                    "always object 3",
+                    "object 1 then 3 from t 30",
+                    "object 1, once object 2 at t 2",
+                ][policy],
                 max_sum / episodes as f64,
                 t_sum as f64 / decided.max(1) as f64
             );

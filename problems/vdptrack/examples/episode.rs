@@ -2,8 +2,10 @@
 //! independent of mdh-sim), as a sanity check of the recommended planner settings. Run in release:
 //!
 //! ```sh
-//! cargo run --release -p vdptrack --example episode -- [episodes] [none|resolution|entropy] [w]
+//! cargo run --release -p vdptrack --example episode -- [episodes] [none|resolution|entropy] [w] [k_state] [alpha_state]
 //! ```
+//!
+//! Defaults: 3 episodes, resolution time, w 50, k_state 2, alpha_state 0.1.
 //!
 //! The true hypothesis of episode `i` is `i % 3`; prints per episode the discounted base reward
 //! (true states), the decision (hypothesis, step) and whether it is correct and in time.
@@ -26,6 +28,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         other => return Err(format!("reward must be none|resolution|entropy, got {other}").into()),
     };
     let w: f64 = args.get(3).map_or(Ok(50.0), |a| a.parse())?;
+    let k_state: f64 = args.get(4).map_or(Ok(2.0), |a| a.parse())?;
+    let alpha_state: f64 = args.get(5).map_or(Ok(0.1), |a| a.parse())?;
     let params = VdpTrackParams::table1();
     let models = VdpTrack::hypotheses(&params, &PAPER_OOI_MUS)?;
     let rule = DecisionRule::new(0.2, 30)?;
@@ -40,12 +44,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         tree_queries: 1000,
         depth: 20,
         exploration_constant: 20.0,
-        k_state: 2.0,
-        alpha_state: 0.1,
+        k_state,
+        alpha_state,
         ..DpwConfig::default()
     };
     let mut planner = Dpw::new(mdp, config, StateRollout(FixedPolicy(1usize)))?;
-    println!("reward {kind} w {w}, {episodes} episodes");
+    println!(
+        "reward {kind} w {w}, k_state {k_state}, alpha_state {alpha_state}, {episodes} episodes"
+    );
+    let (mut n_correct_in_time, mut looks_ooi, mut ret_sum) = (0, 0, 0.0);
     for ep in 0..episodes {
         let truth = (ep % 3) as usize;
         let model = &models[truth];
@@ -65,6 +72,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s = tr.next_state;
         }
         let probs = b.hypothesis_probs();
+        looks_ooi += actions[2];
+        ret_sum += ret;
+        if let Some(d) = b.decision()
+            && d.hypothesis == truth
+            && rule.in_time(&d)
+        {
+            n_correct_in_time += 1;
+        }
         match b.decision() {
             Some(d) => println!(
                 "ep {ep}: truth H{} return {ret:.1} decided H{} at t {} ({}, {}) actions {actions:?} final b_H {probs:.2?}",
@@ -84,5 +99,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             ),
         }
     }
+    println!(
+        "summary: mean return {:.1}, correct in time {n_correct_in_time}/{episodes}, mean looks at the OOI {:.1}",
+        ret_sum / episodes as f64,
+        looks_ooi as f64 / episodes as f64
+    );
     Ok(())
 }
