@@ -668,12 +668,18 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
                     .next_action(&self.pomdp, BeliefView { view }, info, rng);
                 self.push_action(h, a);
             }
-        } else if self.h_n_actions[hi] == 0
-            && let Actions::Finite(actions) = self.pomdp.actions()
-        {
-            let actions: Vec<P::Action> = actions.to_vec();
-            for a in actions {
-                self.push_action(h, a);
+        } else if self.h_n_actions[hi] == 0 {
+            let n = self.pomdp.actions().as_slice().map_or(0, <[_]>::len);
+            for i in 0..n {
+                let a = self
+                    .pomdp
+                    .actions()
+                    .as_slice()
+                    .and_then(|x| x.get(i))
+                    .cloned();
+                if let Some(a) = a {
+                    self.push_action(h, a);
+                }
             }
         }
     }
