@@ -54,6 +54,17 @@ fn every_bad_value_is_rejected_naming_its_field() {
         c["planner"] = json!({"type": "fixed", "action": 1});
         c
     };
+    let sda = || {
+        json!({
+            "name": "sda-bad",
+            "problem": { "type": "sda" },
+            "belief": { "type": "ukf", "alpha": 1.0, "beta": 2.0, "kappa": 0.0 },
+            "decision": { "eps": 0.2, "tau": 26 },
+            "sweep": [ { "reward": "none" } ],
+            "planner": { "type": "fixed", "action": 0 },
+            "runs": 1, "seed": 1, "output": "out"
+        })
+    };
     let cases: Vec<Case> = vec![
         ("empty name", Box::new(toy), Set("/name", json!("")), "name"),
         (
