@@ -54,16 +54,10 @@ fn every_bad_value_is_rejected_naming_its_field() {
         c["planner"] = json!({"type": "fixed", "action": 1});
         c
     };
+    // The shipped SDA config (every scenario number in the file).
     let sda = || {
-        json!({
-            "name": "sda-bad",
-            "problem": { "type": "sda" },
-            "belief": { "type": "ukf", "alpha": 1.0, "beta": 2.0, "kappa": 0.0 },
-            "decision": { "eps": 0.2, "tau": 26 },
-            "sweep": [ { "reward": "none" } ],
-            "planner": { "type": "fixed", "action": 0 },
-            "runs": 1, "seed": 1, "output": "out"
-        })
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/sda.json");
+        serde_json::from_str::<Value>(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
     let cases: Vec<Case> = vec![
         ("empty name", Box::new(toy), Set("/name", json!("")), "name"),
@@ -398,6 +392,48 @@ fn every_bad_value_is_rejected_naming_its_field() {
                 json!({"type": "ukf", "alpha": 1.0, "beta": 2.0, "kappa": 0.0}),
             ),
             "belief.type",
+        ),
+        (
+            "sda tau disagrees",
+            Box::new(sda),
+            Set("/decision/tau", json!(30)),
+            "decision.tau",
+        ),
+        (
+            "sda eps disagrees",
+            Box::new(sda),
+            Set("/decision/eps", json!(0.1)),
+            "decision.eps",
+        ),
+        (
+            "sda exact belief",
+            Box::new(sda),
+            Set("/belief", json!({"type": "exact"})),
+            "belief.type",
+        ),
+        (
+            "sda ukf alpha",
+            Box::new(sda),
+            Set("/belief/alpha", json!(0.0)),
+            "belief.alpha",
+        ),
+        (
+            "sda ukf beta",
+            Box::new(sda),
+            Set("/belief/beta", json!(-1.0)),
+            "belief.beta",
+        ),
+        (
+            "sda action",
+            Box::new(sda),
+            Set("/planner/rollout", json!({"type": "fixed", "action": 4})),
+            "planner.rollout.action",
+        ),
+        (
+            "sda bad param",
+            Box::new(sda),
+            Set("/problem/params/step_s", json!(-60.0)),
+            "problem.params.step_s",
         ),
         (
             "vdptrack prior length",
