@@ -12,7 +12,7 @@
 //!   `o ~ G(P[s_H], s_x, a)`, `b' = update(b, a, o)`, reward `rho(b, a, b')`.
 //! * The reward is `rho = sum_i b_H[i] E_{s ~ b_x[i]}[R(s, a)] + w rho_H(b')`.
 
-use crate::{ActionOf, ObservationOf};
+use crate::{ActionOf, ObservationOf, rng_from_seed};
 use crate::{Actions, Error, Mdp, Pomdp, Recovery, Result, Updater};
 use mdh_reward::{Decision, DecisionRule, HypothesisReward};
 use rand::{Rng, RngExt};
@@ -123,6 +123,7 @@ pub struct MdhBmdp<U> {
     updaters: Vec<U>,
     prior: Vec<f64>,
     reward: HypothesisReward,
+    common_random_numbers: bool,
 }
 
 impl<U: Updater> MdhBmdp<U> {
@@ -150,7 +151,28 @@ impl<U: Updater> MdhBmdp<U> {
             updaters,
             prior,
             reward,
+            common_random_numbers: false,
         })
+    }
+
+    /// Runs every hypothesis' updater on the same random numbers (one seed drawn per update and
+    /// per initial belief), instead of one shared stream consumed in turn.
+    ///
+    /// Each conditional filter is still an ordinary filter of its own hypothesis; only the
+    /// correlation *between* hypotheses changes. With sampling filters of one model type this is
+    /// the classic common-random-numbers variance reduction: the parts of the state on which the
+    /// hypotheses agree get the same particles, so an observation of those parts yields the same
+    /// likelihood under every hypothesis and leaves `b_H` unchanged, instead of moving it by
+    /// Monte-Carlo noise. Off by default (the paper's independent filters).
+    pub fn with_common_random_numbers(mut self, on: bool) -> Self {
+        self.common_random_numbers = on;
+        self
+    }
+
+    /// Whether the updaters share random numbers (see
+    /// [`with_common_random_numbers`](Self::with_common_random_numbers)).
+    pub fn common_random_numbers(&self) -> bool {
+        self.common_random_numbers
     }
 
     /// The hypothesis-conditioned updaters (hypothesis `i` at index `i`).
@@ -175,11 +197,18 @@ impl<U: Updater> MdhBmdp<U> {
 
     /// The initial joint belief: the prior, and each updater's initial belief.
     pub fn initial_belief<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<JointBelief<U::Belief>> {
+        let seed = self.common_random_numbers.then(|| rng.random::<u64>());
         let beliefs = self
             .updaters
             .iter()
             .enumerate()
-            .map(|(i, u)| u.initial_belief(rng).map_err(|e| e.in_hypothesis(i)))
+            .map(|(i, u)| {
+                match seed {
+                    Some(seed) => u.initial_belief(&mut rng_from_seed(seed)),
+                    None => u.initial_belief(rng),
+                }
+                .map_err(|e| e.in_hypothesis(i))
+            })
             .collect::<Result<Vec<_>>>()?;
         let mut b = JointBelief::new(&self.prior, beliefs, 0)?;
         // A prior can already be decisive.
@@ -211,8 +240,13 @@ impl<U: Updater> MdhBmdp<U> {
             recoveries: Vec::new(),
             hypothesis_probs_kept: false,
         };
+        let seed = self.common_random_numbers.then(|| rng.random::<u64>());
         for (i, (u, bx)) in self.updaters.iter().zip(&b.beliefs).enumerate() {
-            let up = u.update(bx, a, o, rng).map_err(|e| e.in_hypothesis(i))?;
+            let up = match seed {
+                Some(seed) => u.update(bx, a, o, &mut rng_from_seed(seed)),
+                None => u.update(bx, a, o, rng),
+            }
+            .map_err(|e| e.in_hypothesis(i))?;
             if up.log_marginal_likelihood.is_nan() {
                 return Err(Error::Filter {
                     hypothesis: Some(i),

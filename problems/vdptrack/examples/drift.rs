@@ -3,7 +3,7 @@
 //! change of b_H is Monte-Carlo noise of the per-hypothesis particle filters. Run in release:
 //!
 //! ```sh
-//! cargo run --release -p vdptrack --example drift -- [episodes] [table1|box05]
+//! cargo run --release -p vdptrack --example drift -- [episodes] [table1|box05] [crn]
 //! ```
 //!
 //! For each particle count and fixed action, prints the mean over episodes of max(b_H) at the end
@@ -25,13 +25,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let models = VdpTrack::hypotheses(&params, &PAPER_OOI_MUS)?;
     let rule = DecisionRule::new(0.2, 30)?;
     let reward = HypothesisReward::new(HypothesisRewardKind::None, 0.0, rule)?;
-    println!("truth H1, {episodes} episodes of 75 steps with a fixed action");
+    let crn = std::env::args().nth(3).as_deref() == Some("crn");
+    println!(
+        "truth H1, {episodes} episodes of 75 steps with a fixed action, common random numbers {crn}"
+    );
     for particles in [250, 1000] {
         let config = ParticleFilterConfig {
             particles,
             ..ParticleFilterConfig::default()
         };
-        let mdp = mm_pf(models.clone(), config, vec![1.0 / 3.0; 3], reward)?;
+        let mdp = mm_pf(models.clone(), config, vec![1.0 / 3.0; 3], reward)?
+            .with_common_random_numbers(crn);
         // Fixed object 1, 2 or 3; (3) object 1 until step 30, then object 3; (4) object 1 with a
         // single look at object 2 at step 2.
         for policy in 0..5usize {
