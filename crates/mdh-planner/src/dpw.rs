@@ -4,8 +4,12 @@
 //! PFT-DPW. Each node's state is stored exactly once in the arena (moved in from the generative
 //! model, never cloned); the root state is borrowed from the caller.
 
-use crate::{NONE, check_alpha, check_finite_min, check_positive};
-use mdh_core::{ActionStats, Actions, Error, Mdp, PlanInfo, Planner, Result, ValueEstimate};
+use crate::tree::{
+    Arena, best_by_q, check_action_space, check_budget, check_reward, check_value, check_widening,
+    run_queries, widens,
+};
+use crate::{NONE, check_finite_min};
+use mdh_core::{Actions, Error, Mdp, PlanInfo, Planner, Result, ValueEstimate};
 use rand::{Rng, RngExt};
 use std::time::{Duration, Instant};
 
@@ -63,33 +67,13 @@ impl Default for DpwConfig {
 impl DpwConfig {
     /// Checks every option; the error names the offending field.
     pub fn validate(&self) -> Result<()> {
-        if self.tree_queries == 0 {
-            return Err(Error::invalid("tree_queries", 0, "must be at least 1"));
-        }
-        if self.tree_queries >= u64::from(u32::MAX / 4) {
-            return Err(Error::invalid(
-                "tree_queries",
-                self.tree_queries,
-                "must be below 2^30 (node ids are 32-bit); use max_time for long searches",
-            ));
-        }
-        if let Some(t) = self.max_time
-            && t.is_zero()
-        {
-            return Err(Error::invalid(
-                "max_time",
-                format!("{t:?}"),
-                "must be positive (or none)",
-            ));
-        }
+        check_budget(self.tree_queries, self.max_time)?;
         if self.depth == 0 {
             return Err(Error::invalid("depth", 0, "must be at least 1"));
         }
         check_finite_min("exploration_constant", self.exploration_constant, 0.0)?;
-        check_positive("k_action", self.k_action)?;
-        check_alpha("alpha_action", self.alpha_action)?;
-        check_positive("k_state", self.k_state)?;
-        check_alpha("alpha_state", self.alpha_state)?;
+        check_widening("k_action", self.k_action, "alpha_action", self.alpha_action)?;
+        check_widening("k_state", self.k_state, "alpha_state", self.alpha_state)?;
         if !self.init_q.is_finite() {
             return Err(Error::invalid("init_q", self.init_q, "must be finite"));
         }
@@ -139,141 +123,43 @@ impl<M: Mdp + ?Sized> ActionGenerator<M> for SampleAction {
 }
 
 /// The statistics part of the arena (states are kept apart so that they can be borrowed while
-/// the statistics are updated). State node 0 is the root.
+/// the statistics are updated): the shared arena plus each state node's reward. State node 0 is
+/// the root.
 #[derive(Debug, Clone)]
 struct Tree<A> {
+    arena: Arena<A>,
     s_reward: Vec<f64>,
-    s_total_n: Vec<u64>,
-    s_first_action: Vec<u32>,
-    s_last_action: Vec<u32>,
-    s_n_actions: Vec<u32>,
-    s_next_sibling: Vec<u32>,
-    a_action: Vec<A>,
-    a_n: Vec<u64>,
-    a_q: Vec<f64>,
-    a_first_child: Vec<u32>,
-    a_last_child: Vec<u32>,
-    a_n_children: Vec<u32>,
-    a_next_sibling: Vec<u32>,
 }
 
 impl<A> Default for Tree<A> {
     fn default() -> Self {
         Self {
+            arena: Arena::default(),
             s_reward: Vec::new(),
-            s_total_n: Vec::new(),
-            s_first_action: Vec::new(),
-            s_last_action: Vec::new(),
-            s_n_actions: Vec::new(),
-            s_next_sibling: Vec::new(),
-            a_action: Vec::new(),
-            a_n: Vec::new(),
-            a_q: Vec::new(),
-            a_first_child: Vec::new(),
-            a_last_child: Vec::new(),
-            a_n_children: Vec::new(),
-            a_next_sibling: Vec::new(),
         }
     }
 }
 
 impl<A> Tree<A> {
     fn clear(&mut self) {
+        self.arena.clear();
         self.s_reward.clear();
-        self.s_total_n.clear();
-        self.s_first_action.clear();
-        self.s_last_action.clear();
-        self.s_n_actions.clear();
-        self.s_next_sibling.clear();
-        self.a_action.clear();
-        self.a_n.clear();
-        self.a_q.clear();
-        self.a_first_child.clear();
-        self.a_last_child.clear();
-        self.a_n_children.clear();
-        self.a_next_sibling.clear();
     }
 
     fn reserve(&mut self, states: usize, actions: usize) {
-        let s = states.saturating_sub(self.s_reward.len());
-        self.s_reward.reserve(s);
-        self.s_total_n.reserve(s);
-        self.s_first_action.reserve(s);
-        self.s_last_action.reserve(s);
-        self.s_n_actions.reserve(s);
-        self.s_next_sibling.reserve(s);
-        let a = actions.saturating_sub(self.a_n.len());
-        self.a_action.reserve(a);
-        self.a_n.reserve(a);
-        self.a_q.reserve(a);
-        self.a_first_child.reserve(a);
-        self.a_last_child.reserve(a);
-        self.a_n_children.reserve(a);
-        self.a_next_sibling.reserve(a);
+        self.s_reward
+            .reserve(states.saturating_sub(self.s_reward.len()));
+        self.arena.reserve(states, actions);
     }
 
     fn n_states(&self) -> usize {
         self.s_reward.len()
     }
 
-    fn n_actions(&self) -> usize {
-        self.a_n.len()
-    }
-
     /// A new state node reached with reward `reward` (not yet linked to a parent).
     fn push_state(&mut self, reward: f64) -> u32 {
-        let id = self.s_reward.len() as u32;
         self.s_reward.push(reward);
-        self.s_total_n.push(0);
-        self.s_first_action.push(NONE);
-        self.s_last_action.push(NONE);
-        self.s_n_actions.push(0);
-        self.s_next_sibling.push(NONE);
-        id
-    }
-
-    /// A new action node under state node `s`, appended to its list of actions.
-    fn push_action(&mut self, s: u32, action: A, n: u64, q: f64) -> u32 {
-        let id = self.a_n.len() as u32;
-        self.a_action.push(action);
-        self.a_n.push(n);
-        self.a_q.push(q);
-        self.a_first_child.push(NONE);
-        self.a_last_child.push(NONE);
-        self.a_n_children.push(0);
-        self.a_next_sibling.push(NONE);
-        let si = s as usize;
-        let last = self.s_last_action[si];
-        if last == NONE {
-            self.s_first_action[si] = id;
-        } else {
-            self.a_next_sibling[last as usize] = id;
-        }
-        self.s_last_action[si] = id;
-        self.s_n_actions[si] += 1;
-        id
-    }
-
-    /// Links state node `child` under action node `a`.
-    fn link_child(&mut self, a: u32, child: u32) {
-        let ai = a as usize;
-        let last = self.a_last_child[ai];
-        if last == NONE {
-            self.a_first_child[ai] = child;
-        } else {
-            self.s_next_sibling[last as usize] = child;
-        }
-        self.a_last_child[ai] = child;
-        self.a_n_children[ai] += 1;
-    }
-
-    /// The `k`-th child (in creation order) of action node `a`.
-    fn nth_child(&self, a: u32, k: u32) -> u32 {
-        let mut c = self.a_first_child[a as usize];
-        for _ in 0..k {
-            c = self.s_next_sibling[c as usize];
-        }
-        c
+        self.arena.push_state()
     }
 }
 
@@ -306,18 +192,7 @@ impl<M: Mdp, V: ValueEstimate<M>> Dpw<M, V, SampleAction> {
     /// but `enable_action_pw` is false.
     pub fn new(mdp: M, config: DpwConfig, estimate: V) -> Result<Self> {
         config.validate()?;
-        if !config.enable_action_pw && matches!(mdp.actions(), Actions::Continuous) {
-            return Err(Error::invalid(
-                "enable_action_pw",
-                false,
-                "must be true for a continuous action space",
-            ));
-        }
-        if let Actions::Finite(a) = mdp.actions()
-            && a.is_empty()
-        {
-            return Err(Error::invalid("actions", "[]", "the action set is empty"));
-        }
+        check_action_space(config.enable_action_pw, mdp.actions())?;
         Ok(Self {
             mdp,
             config,
@@ -369,35 +244,37 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
     /// the order of [`PlanInfo::root`].
     pub fn root_children(&self) -> Vec<usize> {
         self.root_actions()
-            .map(|a| self.tree.a_n_children[a as usize] as usize)
+            .map(|a| self.tree.arena.a_n_children[a as usize] as usize)
             .collect()
     }
 
     /// Visit count and child count of every action node in the tree (for checking the widening
     /// rule): `(n, children)` per action node.
     pub fn action_node_counts(&self) -> Vec<(u64, usize)> {
-        (0..self.tree.n_actions())
-            .map(|a| (self.tree.a_n[a], self.tree.a_n_children[a] as usize))
+        (0..self.tree.arena.n_actions())
+            .map(|a| {
+                (
+                    self.tree.arena.a_n[a],
+                    self.tree.arena.a_n_children[a] as usize,
+                )
+            })
             .collect()
     }
 
     /// Total visit count and action count of every state node: `(N, actions)` per state node.
     pub fn state_node_counts(&self) -> Vec<(u64, usize)> {
         (0..self.tree.n_states())
-            .map(|s| (self.tree.s_total_n[s], self.tree.s_n_actions[s] as usize))
+            .map(|s| {
+                (
+                    self.tree.arena.s_total_n[s],
+                    self.tree.arena.s_n_actions[s] as usize,
+                )
+            })
             .collect()
     }
 
     fn root_actions(&self) -> impl Iterator<Item = u32> + '_ {
-        let first = if self.tree.n_states() > 0 {
-            self.tree.s_first_action[0]
-        } else {
-            NONE
-        };
-        std::iter::successors((first != NONE).then_some(first), |&a| {
-            let n = self.tree.a_next_sibling[a as usize];
-            (n != NONE).then_some(n)
-        })
+        self.tree.arena.root_actions()
     }
 
     /// With `keep_tree`, makes the subtree under root action `action` and the first of its
@@ -416,18 +293,18 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
         }
         let Some(a) = self
             .root_actions()
-            .find(|&a| self.tree.a_action[a as usize] == *action)
+            .find(|&a| self.tree.arena.a_action[a as usize] == *action)
         else {
             return false;
         };
-        let mut c = self.tree.a_first_child[a as usize];
+        let mut c = self.tree.arena.a_first_child[a as usize];
         while c != NONE {
             if self.states[c as usize].as_ref().is_some_and(&mut is_next) {
                 self.extract_subtree(c);
                 self.kept = true;
                 return true;
             }
-            c = self.tree.s_next_sibling[c as usize];
+            c = self.tree.arena.s_next_sibling[c as usize];
         }
         false
     }
@@ -444,20 +321,25 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
         states.push(None);
         let mut stack = vec![(new_root, root)];
         while let Some((os, ns)) = stack.pop() {
-            t.s_total_n[ns as usize] = old.s_total_n[os as usize];
-            let mut a = old.s_first_action[os as usize];
+            t.arena.s_total_n[ns as usize] = old.arena.s_total_n[os as usize];
+            let mut a = old.arena.s_first_action[os as usize];
             while a != NONE {
                 let ai = a as usize;
-                let na = t.push_action(ns, old.a_action[ai].clone(), old.a_n[ai], old.a_q[ai]);
-                let mut c = old.a_first_child[ai];
+                let na = t.arena.push_action(
+                    ns,
+                    old.arena.a_action[ai].clone(),
+                    old.arena.a_n[ai],
+                    old.arena.a_q[ai],
+                );
+                let mut c = old.arena.a_first_child[ai];
                 while c != NONE {
                     let nc = t.push_state(old.s_reward[c as usize]);
                     states.push(self.states[c as usize].take());
-                    t.link_child(na, nc);
+                    t.arena.link_child(na, nc);
                     stack.push((c, nc));
-                    c = old.s_next_sibling[c as usize];
+                    c = old.arena.s_next_sibling[c as usize];
                 }
-                a = old.a_next_sibling[ai];
+                a = old.arena.a_next_sibling[ai];
             }
         }
         self.spare_tree = std::mem::replace(&mut self.tree, t);
@@ -485,9 +367,9 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
         };
         let cfg = &self.config;
         if cfg.enable_action_pw {
-            let n_act = self.tree.s_n_actions[si];
-            let total = self.tree.s_total_n[si];
-            if f64::from(n_act) <= cfg.k_action * (total as f64).powf(cfg.alpha_action) {
+            let n_act = self.tree.arena.s_n_actions[si];
+            let total = self.tree.arena.s_total_n[si];
+            if widens(n_act, total, cfg.k_action, cfg.alpha_action) {
                 let info = NodeInfo {
                     is_root: snode == 0,
                     children: n_act as usize,
@@ -495,61 +377,24 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
                     depth: level,
                 };
                 let a = self.generator.next_action(&self.mdp, s, info, rng);
-                self.tree.push_action(snode, a, cfg.init_n, cfg.init_q);
-                self.tree.s_total_n[si] += cfg.init_n;
+                self.tree.arena.add_action(snode, a, cfg.init_n, cfg.init_q);
             }
-        } else if self.tree.s_n_actions[si] == 0
+        } else if self.tree.arena.s_n_actions[si] == 0
             && let Actions::Finite(actions) = self.mdp.actions()
         {
             for a in actions {
                 self.tree
-                    .push_action(snode, a.clone(), cfg.init_n, cfg.init_q);
-                self.tree.s_total_n[si] += cfg.init_n;
+                    .arena
+                    .add_action(snode, a.clone(), cfg.init_n, cfg.init_q);
             }
         }
     }
 
-    /// UCB selection among the actions of state node `snode`.
+    /// UCB selection among the actions of state node `snode` (`c = 0` means greedy by `Q`).
     fn select<R: Rng + ?Sized>(&self, snode: u32, rng: &mut R) -> Result<u32> {
-        let si = snode as usize;
-        let c = self.config.exploration_constant;
-        let ltn = (self.tree.s_total_n[si] as f64).ln();
-        let mut best = NONE;
-        let mut best_ucb = f64::NEG_INFINITY;
-        let mut ties = 0u32;
-        let mut a = self.tree.s_first_action[si];
-        while a != NONE {
-            let ai = a as usize;
-            let n = self.tree.a_n[ai];
-            let q = self.tree.a_q[ai];
-            let ucb = if (ltn <= 0.0 && n == 0) || c == 0.0 {
-                q
-            } else if n == 0 {
-                f64::INFINITY
-            } else {
-                q + c * (ltn / n as f64).sqrt()
-            };
-            if ucb.is_nan() {
-                return Err(Error::Planner(format!(
-                    "UCB is NaN (q = {q}, n = {n}, ln N = {ltn})"
-                )));
-            }
-            if ucb > best_ucb || best == NONE {
-                best = a;
-                best_ucb = ucb;
-                ties = 1;
-            } else if ucb == best_ucb {
-                ties += 1;
-                if rng.random_range(0..ties) == 0 {
-                    best = a;
-                }
-            }
-            a = self.tree.a_next_sibling[ai];
-        }
-        if best == NONE {
-            return Err(Error::Planner("a tree node has no actions".into()));
-        }
-        Ok(best)
+        self.tree
+            .arena
+            .select_ucb(snode, self.config.exploration_constant, true, "q", rng)
     }
 
     /// One simulation from state node `snode` with `d` steps to go, at tree level `level`.
@@ -573,14 +418,18 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
         let anode = self.select(snode, rng)?;
         let ai = anode as usize;
         let gamma = self.mdp.discount();
-        let n_children = self.tree.a_n_children[ai];
+        let n_children = self.tree.arena.a_n_children[ai];
         let widen = n_children == 0
-            || f64::from(n_children)
-                <= self.config.k_state * (self.tree.a_n[ai] as f64).powf(self.config.alpha_state);
+            || widens(
+                n_children,
+                self.tree.arena.a_n[ai],
+                self.config.k_state,
+                self.config.alpha_state,
+            );
         let q = if widen {
             let (sp, r) = {
                 let s = self.state(root, snode)?;
-                self.mdp.step(s, &self.tree.a_action[ai], rng)?
+                self.mdp.step(s, &self.tree.arena.a_action[ai], rng)?
             };
             check_reward(r)?;
             let v = if d <= 1 || self.mdp.is_terminal(&sp) {
@@ -588,24 +437,22 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
             } else {
                 self.estimate.estimate(&self.mdp, &sp, d - 1, rng)?
             };
-            if v.is_nan() {
-                return Err(Error::Planner("the value estimate returned NaN".into()));
-            }
+            check_value(v)?;
             let child = self.tree.push_state(r);
             self.states.push(Some(sp));
-            self.tree.link_child(anode, child);
+            self.tree.arena.link_child(anode, child);
             self.depth_reached = self.depth_reached.max(level + 1);
             r + gamma * v
         } else {
             let k = rng.random_range(0..n_children);
-            let child = self.tree.nth_child(anode, k);
+            let child = self.tree.arena.nth_child(anode, k);
             let r = self.tree.s_reward[child as usize];
             r + gamma * self.simulate(root, child, d - 1, level + 1, rng)?
         };
-        self.tree.a_n[ai] += 1;
-        self.tree.s_total_n[si] += 1;
-        let n = self.tree.a_n[ai] as f64;
-        self.tree.a_q[ai] += (q - self.tree.a_q[ai]) / n;
+        self.tree.arena.a_n[ai] += 1;
+        self.tree.arena.s_total_n[si] += 1;
+        let n = self.tree.arena.a_n[ai] as f64;
+        self.tree.arena.a_q[ai] += (q - self.tree.arena.a_q[ai]) / n;
         Ok(q)
     }
 
@@ -619,43 +466,10 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
     }
 
     fn info(&self, queries: u64, elapsed: Duration) -> PlanInfo<M::Action> {
-        PlanInfo {
-            root: self
-                .root_actions()
-                .map(|a| ActionStats {
-                    action: self.tree.a_action[a as usize].clone(),
-                    visits: self.tree.a_n[a as usize],
-                    q: self.tree.a_q[a as usize],
-                })
-                .collect(),
-            tree_size: self.tree.n_states() + self.tree.n_actions(),
-            depth_reached: self.depth_reached,
-            queries,
-            elapsed,
-        }
+        self.tree
+            .arena
+            .plan_info(self.depth_reached, queries, elapsed)
     }
-}
-
-fn check_reward(r: f64) -> Result<()> {
-    if r.is_nan() {
-        return Err(Error::Model(
-            "the generative model returned a NaN reward".into(),
-        ));
-    }
-    Ok(())
-}
-
-/// The best action by `Q` among visited actions (all actions when none was visited); the first
-/// one on ties.
-pub(crate) fn best_by_q<A: Clone>(root: &[ActionStats<A>]) -> Option<A> {
-    let any_visited = root.iter().any(|a| a.visits > 0);
-    root.iter()
-        .filter(|a| !any_visited || a.visits > 0)
-        .fold(None::<&ActionStats<A>>, |best, a| match best {
-            Some(b) if a.q <= b.q => Some(b),
-            _ => Some(a),
-        })
-        .map(|a| a.action.clone())
 }
 
 impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G> {
@@ -686,25 +500,22 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G
         self.states
             .reserve((q + 1).saturating_sub(self.states.len()));
         self.depth_reached = 0;
-        let mut queries = 0;
-        let result = (|| {
-            while queries < self.config.tree_queries {
-                self.simulate(b, 0, self.config.depth, 0, rng)?;
-                queries += 1;
-                if let Some(t) = self.config.max_time
-                    && start.elapsed() >= t
-                {
-                    break;
-                }
+        let (tree_queries, max_time, depth) = (
+            self.config.tree_queries,
+            self.config.max_time,
+            self.config.depth,
+        );
+        let queries = match run_queries(tree_queries, max_time, start, || {
+            self.simulate(b, 0, depth, 0, rng).map(drop)
+        }) {
+            Ok(q) => q,
+            Err(e) => {
+                // The tree is inconsistent after a failed simulation: never reuse it.
+                self.tree.clear();
+                self.states.clear();
+                return Err(e);
             }
-            Ok(())
-        })();
-        if let Err(e) = result {
-            // The tree is inconsistent after a failed simulation: never reuse it.
-            self.tree.clear();
-            self.states.clear();
-            return Err(e);
-        }
+        };
         let info = self.info(queries, start.elapsed());
         let action = best_by_q(&info.root)
             .ok_or_else(|| Error::Planner("the root has no actions".into()))?;

@@ -15,6 +15,7 @@
 
 mod dpw;
 mod pomcpow;
+mod tree;
 
 pub use dpw::{ActionGenerator, Dpw, DpwConfig, NodeInfo, SampleAction};
 pub use pomcpow::{

@@ -4,11 +4,14 @@
 //! weighted `(state, reward)` samples, weighted by the likelihood of the node's observation, and
 //! simulations continue from a sample drawn by cumulative weight.
 
-use crate::dpw::best_by_q;
-use crate::{NONE, NodeInfo, check_alpha, check_finite_min, check_positive};
+use crate::tree::{
+    Arena, best_by_q, check_action_space, check_budget, check_reward, check_value, check_widening,
+    run_queries, widens,
+};
+use crate::{NodeInfo, check_finite_min};
 use mdh_core::{
-    ActionStats, Actions, ConstantValue, Error, ObservationModel, PlanInfo, Planner, Pomdp, Result,
-    RolloutPolicy, rollout,
+    ConstantValue, Error, ObservationModel, PlanInfo, Planner, Pomdp, Result, RolloutPolicy,
+    rollout,
 };
 use rand::{Rng, RngExt};
 use std::time::{Duration, Instant};
@@ -75,25 +78,7 @@ impl Default for PomcpowConfig {
 impl PomcpowConfig {
     /// Checks every option; the error names the offending field.
     pub fn validate(&self) -> Result<()> {
-        if self.tree_queries == 0 {
-            return Err(Error::invalid("tree_queries", 0, "must be at least 1"));
-        }
-        if self.tree_queries >= u64::from(u32::MAX / 4) {
-            return Err(Error::invalid(
-                "tree_queries",
-                self.tree_queries,
-                "must be below 2^30 (node ids are 32-bit); use max_time for long searches",
-            ));
-        }
-        if let Some(t) = self.max_time
-            && t.is_zero()
-        {
-            return Err(Error::invalid(
-                "max_time",
-                format!("{t:?}"),
-                "must be positive (or none)",
-            ));
-        }
+        check_budget(self.tree_queries, self.max_time)?;
         if self.max_depth == 0 {
             return Err(Error::invalid("max_depth", 0, "must be at least 1"));
         }
@@ -101,10 +86,13 @@ impl PomcpowConfig {
             return Err(Error::invalid("eps", self.eps, "must lie in (0, 1)"));
         }
         check_finite_min("criterion.c", self.criterion.c, 0.0)?;
-        check_positive("k_action", self.k_action)?;
-        check_alpha("alpha_action", self.alpha_action)?;
-        check_positive("k_observation", self.k_observation)?;
-        check_alpha("alpha_observation", self.alpha_observation)?;
+        check_widening("k_action", self.k_action, "alpha_action", self.alpha_action)?;
+        check_widening(
+            "k_observation",
+            self.k_observation,
+            "alpha_observation",
+            self.alpha_observation,
+        )?;
         if !self.init_v.is_finite() {
             return Err(Error::invalid("init_v", self.init_v, "must be finite"));
         }
@@ -348,26 +336,15 @@ pub struct Pomcpow<P: ObservationModel, V, G = SampleStateAction> {
     config: PomcpowConfig,
     estimate: V,
     generator: G,
-    // Observation (belief) nodes; node 0 is the root.
-    h_total_n: Vec<u64>,
-    h_first_action: Vec<u32>,
-    h_last_action: Vec<u32>,
-    h_n_actions: Vec<u32>,
-    h_next_sibling: Vec<u32>,
+    /// Observation (belief) nodes and action nodes (action values in `a_q`); node 0 is the root.
+    tree: Arena<P::Action>,
+    /// Each observation node's observation (`None` at the root).
     h_obs: Vec<Option<P::Observation>>,
     /// Log-likelihood that weight 1 stands for in the node's samples.
     h_ref: Vec<f64>,
     /// Node samples; kept (cleared, not dropped) between calls so their buffers are reused.
     h_samples: Vec<Vec<Sample<P::State>>>,
     n_h: usize,
-    // Action nodes.
-    a_action: Vec<P::Action>,
-    a_n: Vec<u64>,
-    a_v: Vec<f64>,
-    a_first_child: Vec<u32>,
-    a_last_child: Vec<u32>,
-    a_n_children: Vec<u32>,
-    a_next_sibling: Vec<u32>,
     depth_reached: usize,
 }
 
@@ -376,39 +353,17 @@ impl<P: ObservationModel, V: StateEstimate<P>> Pomcpow<P, V, SampleStateAction> 
     /// but `enable_action_pw` is false.
     pub fn new(pomdp: P, config: PomcpowConfig, estimate: V) -> Result<Self> {
         config.validate()?;
-        if !config.enable_action_pw && matches!(pomdp.actions(), Actions::Continuous) {
-            return Err(Error::invalid(
-                "enable_action_pw",
-                false,
-                "must be true for a continuous action space",
-            ));
-        }
-        if let Actions::Finite(a) = pomdp.actions()
-            && a.is_empty()
-        {
-            return Err(Error::invalid("actions", "[]", "the action set is empty"));
-        }
+        check_action_space(config.enable_action_pw, pomdp.actions())?;
         Ok(Self {
             pomdp,
             config,
             estimate,
             generator: SampleStateAction,
-            h_total_n: Vec::new(),
-            h_first_action: Vec::new(),
-            h_last_action: Vec::new(),
-            h_n_actions: Vec::new(),
-            h_next_sibling: Vec::new(),
+            tree: Arena::default(),
             h_obs: Vec::new(),
             h_ref: Vec::new(),
             h_samples: Vec::new(),
             n_h: 0,
-            a_action: Vec::new(),
-            a_n: Vec::new(),
-            a_v: Vec::new(),
-            a_first_child: Vec::new(),
-            a_last_child: Vec::new(),
-            a_n_children: Vec::new(),
-            a_next_sibling: Vec::new(),
             depth_reached: 0,
         })
     }
@@ -425,22 +380,11 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
             config: self.config,
             estimate: self.estimate,
             generator,
-            h_total_n: self.h_total_n,
-            h_first_action: self.h_first_action,
-            h_last_action: self.h_last_action,
-            h_n_actions: self.h_n_actions,
-            h_next_sibling: self.h_next_sibling,
+            tree: self.tree,
             h_obs: self.h_obs,
             h_ref: self.h_ref,
             h_samples: self.h_samples,
             n_h: 0,
-            a_action: self.a_action,
-            a_n: self.a_n,
-            a_v: self.a_v,
-            a_first_child: self.a_first_child,
-            a_last_child: self.a_last_child,
-            a_n_children: self.a_n_children,
-            a_next_sibling: self.a_next_sibling,
             depth_reached: 0,
         }
     }
@@ -467,8 +411,8 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
 
     /// `(n, observation children)` of every action node after the last search.
     pub fn action_node_counts(&self) -> Vec<(u64, usize)> {
-        (0..self.a_n.len())
-            .map(|a| (self.a_n[a], self.a_n_children[a] as usize))
+        (0..self.tree.a_n.len())
+            .map(|a| (self.tree.a_n[a], self.tree.a_n_children[a] as usize))
             .collect()
     }
 
@@ -477,8 +421,8 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
         (0..self.n_h)
             .map(|h| {
                 (
-                    self.h_total_n[h],
-                    self.h_n_actions[h] as usize,
+                    self.tree.s_total_n[h],
+                    self.tree.s_n_actions[h] as usize,
                     self.h_samples[h].len(),
                 )
             })
@@ -487,49 +431,22 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
 
     /// Preallocates room for `n` observation and action nodes (capacity is kept between calls).
     fn reserve(&mut self, n: usize) {
-        let h = n.saturating_sub(self.h_total_n.len());
-        self.h_total_n.reserve(h);
-        self.h_first_action.reserve(h);
-        self.h_last_action.reserve(h);
-        self.h_n_actions.reserve(h);
-        self.h_next_sibling.reserve(h);
+        self.tree.reserve(n, n);
+        let h = n.saturating_sub(self.h_obs.len());
         self.h_obs.reserve(h);
         self.h_ref.reserve(h);
-        let a = n.saturating_sub(self.a_n.len());
-        self.a_action.reserve(a);
-        self.a_n.reserve(a);
-        self.a_v.reserve(a);
-        self.a_first_child.reserve(a);
-        self.a_last_child.reserve(a);
-        self.a_n_children.reserve(a);
-        self.a_next_sibling.reserve(a);
     }
 
     fn clear(&mut self) {
-        self.h_total_n.clear();
-        self.h_first_action.clear();
-        self.h_last_action.clear();
-        self.h_n_actions.clear();
-        self.h_next_sibling.clear();
+        self.tree.clear();
         self.h_obs.clear();
         self.h_ref.clear();
         self.n_h = 0;
-        self.a_action.clear();
-        self.a_n.clear();
-        self.a_v.clear();
-        self.a_first_child.clear();
-        self.a_last_child.clear();
-        self.a_n_children.clear();
-        self.a_next_sibling.clear();
     }
 
     fn push_h(&mut self, obs: Option<P::Observation>, ll_ref: f64) -> u32 {
         let id = self.n_h;
-        self.h_total_n.push(0);
-        self.h_first_action.push(NONE);
-        self.h_last_action.push(NONE);
-        self.h_n_actions.push(0);
-        self.h_next_sibling.push(NONE);
+        self.tree.push_state();
         self.h_obs.push(obs);
         self.h_ref.push(ll_ref);
         if id < self.h_samples.len() {
@@ -542,37 +459,8 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
     }
 
     fn push_action(&mut self, h: u32, a: P::Action) -> u32 {
-        let id = self.a_n.len() as u32;
-        self.a_action.push(a);
-        self.a_n.push(self.config.init_n);
-        self.a_v.push(self.config.init_v);
-        self.a_first_child.push(NONE);
-        self.a_last_child.push(NONE);
-        self.a_n_children.push(0);
-        self.a_next_sibling.push(NONE);
-        let hi = h as usize;
-        let last = self.h_last_action[hi];
-        if last == NONE {
-            self.h_first_action[hi] = id;
-        } else {
-            self.a_next_sibling[last as usize] = id;
-        }
-        self.h_last_action[hi] = id;
-        self.h_n_actions[hi] += 1;
-        self.h_total_n[hi] += self.config.init_n;
-        id
-    }
-
-    fn link_child(&mut self, a: u32, h: u32) {
-        let ai = a as usize;
-        let last = self.a_last_child[ai];
-        if last == NONE {
-            self.a_first_child[ai] = h;
-        } else {
-            self.h_next_sibling[last as usize] = h;
-        }
-        self.a_last_child[ai] = h;
-        self.a_n_children[ai] += 1;
+        self.tree
+            .add_action(h, a, self.config.init_n, self.config.init_v)
     }
 
     /// Adds `(sp, r)` with weight `exp(ll - ref)` to node `h`'s belief, rescaling the node's
@@ -597,45 +485,8 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
     }
 
     fn select<R: Rng + ?Sized>(&self, h: u32, rng: &mut R) -> Result<u32> {
-        let hi = h as usize;
-        let c = self.config.criterion.c;
-        let ltn = (self.h_total_n[hi] as f64).ln();
-        let mut best = NONE;
-        let mut best_val = f64::NEG_INFINITY;
-        let mut ties = 0u32;
-        let mut a = self.h_first_action[hi];
-        while a != NONE {
-            let ai = a as usize;
-            let n = self.a_n[ai];
-            let v = self.a_v[ai];
-            let val = if n == 0 && ltn <= 0.0 {
-                v
-            } else if n == 0 {
-                f64::INFINITY
-            } else {
-                v + c * (ltn / n as f64).sqrt()
-            };
-            if val.is_nan() {
-                return Err(Error::Planner(format!(
-                    "UCB is NaN (v = {v}, n = {n}, ln N = {ltn})"
-                )));
-            }
-            if best == NONE || val > best_val {
-                best = a;
-                best_val = val;
-                ties = 1;
-            } else if val == best_val {
-                ties += 1;
-                if rng.random_range(0..ties) == 0 {
-                    best = a;
-                }
-            }
-            a = self.a_next_sibling[ai];
-        }
-        if best == NONE {
-            return Err(Error::Planner("a tree node has no actions".into()));
-        }
-        Ok(best)
+        self.tree
+            .select_ucb(h, self.config.criterion.c, false, "v", rng)
     }
 
     fn expand_actions<R: Rng + ?Sized>(
@@ -647,11 +498,9 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
     ) {
         let hi = h as usize;
         if self.config.enable_action_pw {
-            let n_act = self.h_n_actions[hi];
-            let total = self.h_total_n[hi];
-            if f64::from(n_act)
-                <= self.config.k_action * (total as f64).powf(self.config.alpha_action)
-            {
+            let n_act = self.tree.s_n_actions[hi];
+            let total = self.tree.s_total_n[hi];
+            if widens(n_act, total, self.config.k_action, self.config.alpha_action) {
                 let view = if h == 0 {
                     View::Root(root)
                 } else {
@@ -668,7 +517,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
                     .next_action(&self.pomdp, BeliefView { view }, info, rng);
                 self.push_action(h, a);
             }
-        } else if self.h_n_actions[hi] == 0 {
+        } else if self.tree.s_n_actions[hi] == 0 {
             let n = self.pomdp.actions().as_slice().map_or(0, <[_]>::len);
             for i in 0..n {
                 let a = self
@@ -701,13 +550,16 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
         let anode = self.select(h, rng)?;
         let ai = anode as usize;
         let gamma = self.pomdp.discount();
-        let n_children = self.a_n_children[ai];
-        let t = self.pomdp.step(s, &self.a_action[ai], rng);
+        let n_children = self.tree.a_n_children[ai];
+        let t = self.pomdp.step(s, &self.tree.a_action[ai], rng);
         check_reward(t.reward)?;
         let widen = n_children == 0
-            || f64::from(n_children)
-                <= self.config.k_observation
-                    * (self.a_n[ai] as f64).powf(self.config.alpha_observation);
+            || widens(
+                n_children,
+                self.tree.a_n[ai],
+                self.config.k_observation,
+                self.config.alpha_observation,
+            );
         let big_r = if widen {
             let ll = self.likelihood(s, ai, &t.next_state, &t.observation)?;
             let v = if d <= 1 || self.pomdp.is_terminal(&t.next_state) {
@@ -716,20 +568,15 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
                 self.estimate
                     .estimate(&self.pomdp, &t.next_state, d - 1, rng)?
             };
-            if v.is_nan() {
-                return Err(Error::Planner("the value estimate returned NaN".into()));
-            }
+            check_value(v)?;
             let hao = self.push_h(Some(t.observation), if ll.is_finite() { ll } else { 0.0 });
             self.push_weighted(hao as usize, t.next_state, t.reward, ll);
-            self.link_child(anode, hao);
+            self.tree.link_child(anode, hao);
             self.depth_reached = self.depth_reached.max(level + 1);
             t.reward + gamma * v
         } else {
             let k = rng.random_range(0..n_children);
-            let mut hao = self.a_first_child[ai];
-            for _ in 0..k {
-                hao = self.h_next_sibling[hao as usize];
-            }
+            let hao = self.tree.nth_child(anode, k);
             let hi = hao as usize;
             let ll = {
                 let o = self.h_obs[hi]
@@ -743,11 +590,11 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
             let (sp, r) = (sample.state.clone(), sample.reward);
             r + gamma * self.simulate(root, hao, &sp, d - 1, level + 1, rng)?
         };
-        self.a_n[ai] += 1;
-        self.h_total_n[h as usize] += 1;
-        if self.a_v[ai] != f64::NEG_INFINITY {
-            let n = self.a_n[ai] as f64;
-            self.a_v[ai] += (big_r - self.a_v[ai]) / n;
+        self.tree.a_n[ai] += 1;
+        self.tree.s_total_n[h as usize] += 1;
+        if self.tree.a_q[ai] != f64::NEG_INFINITY {
+            let n = self.tree.a_n[ai] as f64;
+            self.tree.a_q[ai] += (big_r - self.tree.a_q[ai]) / n;
         }
         Ok(big_r)
     }
@@ -761,7 +608,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
     ) -> Result<f64> {
         let ll = self
             .pomdp
-            .observation_log_likelihood(s, &self.a_action[ai], sp, o);
+            .observation_log_likelihood(s, &self.tree.a_action[ai], sp, o);
         if ll.is_nan() {
             return Err(Error::Model(
                 "observation_log_likelihood returned NaN".into(),
@@ -771,36 +618,8 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
     }
 
     fn info(&self, queries: u64, elapsed: Duration) -> PlanInfo<P::Action> {
-        let mut root = Vec::new();
-        if self.n_h > 0 {
-            let mut a = self.h_first_action[0];
-            while a != NONE {
-                let ai = a as usize;
-                root.push(ActionStats {
-                    action: self.a_action[ai].clone(),
-                    visits: self.a_n[ai],
-                    q: self.a_v[ai],
-                });
-                a = self.a_next_sibling[ai];
-            }
-        }
-        PlanInfo {
-            root,
-            tree_size: self.n_h + self.a_n.len(),
-            depth_reached: self.depth_reached,
-            queries,
-            elapsed,
-        }
+        self.tree.plan_info(self.depth_reached, queries, elapsed)
     }
-}
-
-fn check_reward(r: f64) -> Result<()> {
-    if r.is_nan() {
-        return Err(Error::Model(
-            "the generative model returned a NaN reward".into(),
-        ));
-    }
-    Ok(())
 }
 
 impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Planner
@@ -820,22 +639,20 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pla
         self.push_h(None, 0.0);
         self.depth_reached = 0;
         let depth = self.effective_depth();
-        let mut queries = 0;
-        while queries < self.config.tree_queries {
+        let (tree_queries, max_time) = (self.config.tree_queries, self.config.max_time);
+        let queries = match run_queries(tree_queries, max_time, start, || {
             let s = b.sample(rng);
-            if !self.pomdp.is_terminal(s)
-                && let Err(e) = self.simulate(b, 0, s, depth, 0, rng)
-            {
+            if !self.pomdp.is_terminal(s) {
+                self.simulate(b, 0, s, depth, 0, rng)?;
+            }
+            Ok(())
+        }) {
+            Ok(q) => q,
+            Err(e) => {
                 self.clear();
                 return Err(e);
             }
-            queries += 1;
-            if let Some(t) = self.config.max_time
-                && start.elapsed() >= t
-            {
-                break;
-            }
-        }
+        };
         let info = self.info(queries, start.elapsed());
         let action = best_by_q(&info.root).ok_or_else(|| {
             Error::Planner("no root action was tried: every root sample is terminal".into())
@@ -847,7 +664,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pla
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mdh_core::{RandomPolicy, Transition, rng_from_seed};
+    use mdh_core::{Actions, RandomPolicy, Transition, rng_from_seed};
 
     /// A two-state "tiger-like" problem with a continuous observation: the hidden side is 0 or 1;
     /// `Listen` (cost 1) observes N(side, 0.5); `Open(i)` pays +10 if i is the side, else -20, and
