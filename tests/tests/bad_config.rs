@@ -385,6 +385,13 @@ fn every_bad_value_is_rejected_naming_its_field() {
             "belief.resample_threshold",
         ),
         (
+            "common_random_numbers not a bool",
+            Box::new(vdp),
+            Set("/belief/common_random_numbers", json!("yes")),
+            // serde's tagged enums report the enclosing field, with "expected a boolean".
+            "belief",
+        ),
+        (
             "ukf for vdptrack",
             Box::new(vdp),
             Set(

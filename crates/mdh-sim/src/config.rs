@@ -65,6 +65,12 @@ pub enum BeliefConfig {
         /// Resample when the normalised effective sample size falls below this (in [0, 1]).
         #[serde(default = "default_resample_threshold")]
         resample_threshold: f64,
+        /// Run every hypothesis' filter on the same random numbers (common random numbers; see
+        /// `MdhBmdp::with_common_random_numbers`). Default false: independent filters, as in the
+        /// paper.
+        /// (Not serialised when false, so configs without it keep their hash.)
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        common_random_numbers: bool,
     },
     /// An unscented Kalman filter per hypothesis (GM-UKF), scaled sigma points.
     Ukf {
@@ -574,6 +580,7 @@ fn check_belief(b: &BeliefConfig) -> Result<(), ConfigError> {
         BeliefConfig::ParticleFilter {
             particles,
             resample_threshold,
+            ..
         } => {
             if *particles < 1 {
                 return Err(ConfigError::new(

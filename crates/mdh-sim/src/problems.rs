@@ -275,11 +275,23 @@ impl EpisodeHooks<usize, VdpObservation> for VdpHooks {
     }
 }
 
+/// Whether the configured particle filters share random numbers across hypotheses.
+fn common_random_numbers(b: &BeliefConfig) -> bool {
+    matches!(
+        b,
+        BeliefConfig::ParticleFilter {
+            common_random_numbers: true,
+            ..
+        }
+    )
+}
+
 fn particle_config(b: &BeliefConfig) -> mdh_core::Result<ParticleFilterConfig> {
     match b {
         BeliefConfig::ParticleFilter {
             particles,
             resample_threshold,
+            ..
         } => Ok(ParticleFilterConfig {
             particles: *particles,
             resample_threshold: *resample_threshold,
@@ -329,7 +341,8 @@ pub fn run_problem_episode(
         ProblemConfig::Vdptrack(c) => {
             let models = VdpTrack::hypotheses(&c.params, &c.ooi_mus)?;
             let pf = particle_config(&spec.config.belief)?;
-            let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?;
+            let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?
+                .with_common_random_numbers(common_random_numbers(&spec.config.belief));
             Ok(episode(
                 &bmdp,
                 &spec.config.planner,
@@ -354,7 +367,8 @@ pub fn run_problem_episode(
                 }
                 other => {
                     let pf = particle_config(other)?;
-                    let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?;
+                    let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?
+                        .with_common_random_numbers(common_random_numbers(other));
                     Ok(episode(&bmdp, &spec.config.planner, &hooks, setup, trace)?)
                 }
             }
