@@ -289,15 +289,7 @@ pub fn merge(folder: &Path) -> Result<Outcome, SimError> {
         text.push('\n');
     }
     write_atomic(&folder.join("runs.jsonl"), &text)?;
-    let (rows, files) = finalize(folder, &spec, &records)?;
-    Ok(Outcome {
-        folder: folder.to_path_buf(),
-        ran: 0,
-        skipped: records.len(),
-        records,
-        summary: Some(rows),
-        files,
-    })
+    summarised(folder, &spec, records)
 }
 
 /// Rebuilds the summary and plots of a folder from its runs files (incomplete sweeps are
@@ -305,7 +297,12 @@ pub fn merge(folder: &Path) -> Result<Outcome, SimError> {
 pub fn report(folder: &Path) -> Result<Outcome, SimError> {
     let spec = load_folder_spec(folder)?;
     let records = read_folder_runs(folder, &spec)?;
-    let (rows, files) = finalize(folder, &spec, &records)?;
+    summarised(folder, &spec, records)
+}
+
+/// Writes the summary and plots of `records` into `folder` and reports them (nothing was run).
+fn summarised(folder: &Path, spec: &Spec, records: Vec<RunRecord>) -> Result<Outcome, SimError> {
+    let (rows, files) = finalize(folder, spec, &records)?;
     Ok(Outcome {
         folder: folder.to_path_buf(),
         ran: 0,

@@ -10,8 +10,8 @@ use crate::toy::{ToyModel, ToyParams, ToyUpdater};
 use crate::{SimError, episode::TraceRecorder, run_episode};
 use mdh_belief::{ParticleFilterConfig, UkfConfig, gm_ukf, mm_pf};
 use mdh_core::{
-    ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Mdp, Pomdp, RandomPolicy, StateRollout,
-    Updater, ValueEstimate,
+    ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Pomdp, RandomPolicy, StateRollout,
+    Updater,
 };
 use mdh_planner::{Dpw, DpwConfig};
 use sda::{Sda, SdaAction, SdaObservation, SdaParams};
@@ -416,12 +416,12 @@ where
             };
             match &o.rollout {
                 RolloutConfig::Random => {
-                    let mut p = Dpw::new(bmdp, cfg, ByRef(StateRollout(RandomPolicy)))?;
+                    let mut p = Dpw::new(bmdp, cfg, StateRollout(RandomPolicy))?;
                     run_episode(bmdp, &mut p, hooks, setup, obs)?
                 }
                 RolloutConfig::Fixed { action } => {
                     let a = nth_action(bmdp.updaters()[0].model(), *action)?;
-                    let mut p = Dpw::new(bmdp, cfg, ByRef(StateRollout(FixedPolicy(a))))?;
+                    let mut p = Dpw::new(bmdp, cfg, StateRollout(FixedPolicy(a)))?;
                     run_episode(bmdp, &mut p, hooks, setup, obs)?
                 }
                 RolloutConfig::Constant { value } => {
@@ -432,22 +432,6 @@ where
         }
     };
     Ok((metrics, rec.steps))
-}
-
-/// A leaf value estimate of an MDP used through a reference: lets a planner borrow the MDH-BMDP
-/// (`Dpw<&MdhBmdp<U>, _>`) while the loop uses it too.
-struct ByRef<V>(V);
-
-impl<'a, M: Mdp, V: ValueEstimate<M>> ValueEstimate<&'a M> for ByRef<V> {
-    fn estimate<R: rand::Rng + ?Sized>(
-        &mut self,
-        mdp: &&'a M,
-        s: &M::State,
-        depth: usize,
-        rng: &mut R,
-    ) -> mdh_core::Result<f64> {
-        self.0.estimate(*mdp, s, depth, rng)
-    }
 }
 
 /// The action with index `i` of a finite action space.
