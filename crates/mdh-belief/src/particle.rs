@@ -187,6 +187,11 @@ impl<S> ParticleBelief<S> {
         &self.weights
     }
 
+    /// The cumulative weights (exactly 1 from the last positive weight on).
+    pub(crate) fn cumulative(&self) -> &[f64] {
+        &self.cumulative
+    }
+
     /// The number of particles.
     pub fn len(&self) -> usize {
         self.particles.len()
@@ -278,12 +283,6 @@ impl<P> ParticleFilter<P> {
     pub fn belief_from_particles<S>(states: Vec<S>) -> ParticleBelief<S> {
         ParticleBelief::uniform(states)
     }
-
-    /// Whether a prior with this ESS over `n` particles is resampled before propagation.
-    fn needs_resampling(&self, ess: f64, n: usize) -> bool {
-        let t = self.config.resample_threshold;
-        t >= 1.0 || ess < t * n as f64
-    }
 }
 
 impl<P: ObservationModel> Updater for ParticleFilter<P> {
@@ -309,134 +308,12 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
         o: &ObservationOf<Self>,
         rng: &mut R,
     ) -> Result<Update<Self::Belief>> {
-        let n = b.len();
-        if n == 0 {
-            return Err(Error::invalid(
-                "belief",
-                0,
-                "a particle belief needs at least one particle to be updated",
-            ));
-        }
         let m = &self.model;
-        let resample = self.needs_resampling(b.ess, n);
-        let inv_n = 1.0 / n as f64;
-        let prior_weight = |j: usize| if resample { inv_n } else { b.weights[j] };
-        let mut particles = Vec::with_capacity(n);
-        // ln p(o | s_j, a, s'_j), or -inf where unusable; its buffer later holds the cumulative
-        // table of the posterior.
-        let mut ll = Vec::with_capacity(n);
-        let mut expected_reward = 0.0;
-        // The largest log-likelihood among particles with positive prior weight.
-        let mut max_ll = f64::NEG_INFINITY;
-
-        let mut add = |s: &P::State, w: f64, rng: &mut R| {
+        sir_update(&self.config, b, rng, |s, rng| {
             let sp = m.transition(s, a, rng);
             let l = m.observation_log_likelihood(s, a, &sp, o);
-            expected_reward += w * m.belief_reward(s, a, &sp, o);
-            // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
-            let l = if l.is_finite() && w > 0.0 {
-                l
-            } else {
-                f64::NEG_INFINITY
-            };
-            max_ll = max_ll.max(l);
-            ll.push(l);
-            particles.push(sp);
-        };
-
-        if resample {
-            // Systematic resampling streamed in order: u_j = (u0 + j) / n are sorted, so the
-            // ancestor index only moves forward through the cumulative table.
-            let u0: f64 = rng.random();
-            let mut k = 0;
-            for j in 0..n {
-                let u = (u0 + j as f64) * inv_n;
-                while k + 1 < n && b.cumulative[k] <= u {
-                    k += 1;
-                }
-                add(&b.particles[k], inv_n, rng);
-            }
-        } else {
-            for (s, &w) in b.particles.iter().zip(&b.weights) {
-                add(s, w, rng);
-            }
-        }
-
-        if !expected_reward.is_finite() {
-            return Err(Error::filter(format!(
-                "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
-            )));
-        }
-
-        if max_ll == f64::NEG_INFINITY {
-            // Depletion: keep the propagated particles with their prior weights.
-            let mut belief = ParticleBelief {
-                particles,
-                weights: (0..n).map(prior_weight).collect(),
-                cumulative: ll,
-                ess: 0.0,
-            };
-            if !belief.normalise() {
-                return Err(Error::filter("prior particle weights do not sum to 1"));
-            }
-            return Ok(Update {
-                belief,
-                log_marginal_likelihood: DEPLETED_LOG_LIKELIHOOD,
-                expected_reward,
-                recovery: Some(Recovery::ParticleDepletion),
-            });
-        }
-
-        // w'_j = w_j exp(ll_j - max ll): no logarithm of the prior weights is needed, and the sum
-        // is at least the prior weight of the best-explaining particle.
-        let mut weights = Vec::with_capacity(n);
-        let mut sum = 0.0;
-        if resample {
-            for &l in &ll {
-                let w = (l - max_ll).exp();
-                sum += w;
-                weights.push(w);
-            }
-            sum *= inv_n;
-        } else {
-            for (&l, &w0) in ll.iter().zip(&b.weights) {
-                let w = w0 * (l - max_ll).exp();
-                sum += w;
-                weights.push(w);
-            }
-        }
-        let mut log_marginal_likelihood = max_ll + sum.ln();
-        if sum < f64::MIN_POSITIVE {
-            // The particles that explain o best had (sub)normal-tiny prior weights: redo the
-            // weighting fully in log space, max-subtracted over ln w_j + ll_j.
-            let lw = |j: usize| prior_weight(j).ln() + ll[j];
-            let max_lw = (0..n).map(lw).fold(f64::NEG_INFINITY, f64::max);
-            weights.clear();
-            let mut s = 0.0;
-            for j in 0..n {
-                let w = (lw(j) - max_lw).exp();
-                s += w;
-                weights.push(w);
-            }
-            log_marginal_likelihood = max_lw + s.ln();
-        }
-        let mut belief = ParticleBelief {
-            particles,
-            weights,
-            cumulative: ll,
-            ess: 0.0,
-        };
-        // Reuses the log-likelihood buffer for the cumulative table.
-        if !belief.normalise() || !log_marginal_likelihood.is_finite() {
-            return Err(Error::filter(format!(
-                "posterior weights could not be normalised (ln p(o) = {log_marginal_likelihood})"
-            )));
-        }
-        Ok(Update {
-            belief,
-            log_marginal_likelihood,
-            expected_reward,
-            recovery: None,
+            let r = m.belief_reward(s, a, &sp, o);
+            (sp, l, r)
         })
     }
 
@@ -452,6 +329,154 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
     fn expectation<F: FnMut(&StateOf<Self>) -> f64>(&self, b: &Self::Belief, f: F) -> f64 {
         b.expectation(f)
     }
+}
+
+/// Whether a prior with this ESS over `n` particles is resampled before propagation.
+fn needs_resampling(config: &ParticleFilterConfig, ess: f64, n: usize) -> bool {
+    let t = config.resample_threshold;
+    t >= 1.0 || ess < t * n as f64
+}
+
+/// One SIR update of `b` (the algorithm of the module documentation). `step(s, rng)` propagates
+/// one (ancestor) particle and returns `(s', ln p(o | s, a, s'), belief reward)`; it is the only
+/// model-specific part, so the joint and the factored filters share this code.
+pub(crate) fn sir_update<S, R, F>(
+    config: &ParticleFilterConfig,
+    b: &ParticleBelief<S>,
+    rng: &mut R,
+    mut step: F,
+) -> Result<Update<ParticleBelief<S>>>
+where
+    R: Rng + ?Sized,
+    F: FnMut(&S, &mut R) -> (S, f64, f64),
+{
+    let n = b.len();
+    if n == 0 {
+        return Err(Error::invalid(
+            "belief",
+            0,
+            "a particle belief needs at least one particle to be updated",
+        ));
+    }
+    let resample = needs_resampling(config, b.ess, n);
+    let inv_n = 1.0 / n as f64;
+    let prior_weight = |j: usize| if resample { inv_n } else { b.weights[j] };
+    let mut particles = Vec::with_capacity(n);
+    // ln p(o | s_j, a, s'_j), or -inf where unusable; its buffer later holds the cumulative
+    // table of the posterior.
+    let mut ll = Vec::with_capacity(n);
+    let mut expected_reward = 0.0;
+    // The largest log-likelihood among particles with positive prior weight.
+    let mut max_ll = f64::NEG_INFINITY;
+
+    let mut add = |s: &S, w: f64, rng: &mut R| {
+        let (sp, l, r) = step(s, rng);
+        expected_reward += w * r;
+        // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
+        let l = if l.is_finite() && w > 0.0 {
+            l
+        } else {
+            f64::NEG_INFINITY
+        };
+        max_ll = max_ll.max(l);
+        ll.push(l);
+        particles.push(sp);
+    };
+
+    if resample {
+        // Systematic resampling streamed in order: u_j = (u0 + j) / n are sorted, so the
+        // ancestor index only moves forward through the cumulative table.
+        let u0: f64 = rng.random();
+        let mut k = 0;
+        for j in 0..n {
+            let u = (u0 + j as f64) * inv_n;
+            while k + 1 < n && b.cumulative[k] <= u {
+                k += 1;
+            }
+            add(&b.particles[k], inv_n, rng);
+        }
+    } else {
+        for (s, &w) in b.particles.iter().zip(&b.weights) {
+            add(s, w, rng);
+        }
+    }
+
+    if !expected_reward.is_finite() {
+        return Err(Error::filter(format!(
+            "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
+        )));
+    }
+
+    if max_ll == f64::NEG_INFINITY {
+        // Depletion: keep the propagated particles with their prior weights.
+        let mut belief = ParticleBelief {
+            particles,
+            weights: (0..n).map(prior_weight).collect(),
+            cumulative: ll,
+            ess: 0.0,
+        };
+        if !belief.normalise() {
+            return Err(Error::filter("prior particle weights do not sum to 1"));
+        }
+        return Ok(Update {
+            belief,
+            log_marginal_likelihood: DEPLETED_LOG_LIKELIHOOD,
+            expected_reward,
+            recovery: Some(Recovery::ParticleDepletion),
+        });
+    }
+
+    // w'_j = w_j exp(ll_j - max ll): no logarithm of the prior weights is needed, and the sum
+    // is at least the prior weight of the best-explaining particle.
+    let mut weights = Vec::with_capacity(n);
+    let mut sum = 0.0;
+    if resample {
+        for &l in &ll {
+            let w = (l - max_ll).exp();
+            sum += w;
+            weights.push(w);
+        }
+        sum *= inv_n;
+    } else {
+        for (&l, &w0) in ll.iter().zip(&b.weights) {
+            let w = w0 * (l - max_ll).exp();
+            sum += w;
+            weights.push(w);
+        }
+    }
+    let mut log_marginal_likelihood = max_ll + sum.ln();
+    if sum < f64::MIN_POSITIVE {
+        // The particles that explain o best had (sub)normal-tiny prior weights: redo the
+        // weighting fully in log space, max-subtracted over ln w_j + ll_j.
+        let lw = |j: usize| prior_weight(j).ln() + ll[j];
+        let max_lw = (0..n).map(lw).fold(f64::NEG_INFINITY, f64::max);
+        weights.clear();
+        let mut s = 0.0;
+        for j in 0..n {
+            let w = (lw(j) - max_lw).exp();
+            s += w;
+            weights.push(w);
+        }
+        log_marginal_likelihood = max_lw + s.ln();
+    }
+    let mut belief = ParticleBelief {
+        particles,
+        weights,
+        cumulative: ll,
+        ess: 0.0,
+    };
+    // Reuses the log-likelihood buffer for the cumulative table.
+    if !belief.normalise() || !log_marginal_likelihood.is_finite() {
+        return Err(Error::filter(format!(
+            "posterior weights could not be normalised (ln p(o) = {log_marginal_likelihood})"
+        )));
+    }
+    Ok(Update {
+        belief,
+        log_marginal_likelihood,
+        expected_reward,
+        recovery: None,
+    })
 }
 
 #[cfg(test)]

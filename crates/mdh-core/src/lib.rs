@@ -4,7 +4,8 @@
 //!
 //! * [`Pomdp`]: a generative POMDP (`step(s, a, rng) -> (s', o, r)`, split into transition,
 //!   observation and reward), with the capabilities [`ObservationModel`] (`ln p(o | s, a, s')`, for
-//!   particle filters) and [`GaussianModel`] (additive-noise `f`, `Q`, `h`, `R`, for Kalman-type
+//!   particle filters), [`GaussianModel`] (additive-noise `f`, `Q`, `h`, `R`, for Kalman-type
+//!   filters) and [`FactoredPomdp`] (a state of independent factors, for factored particle
 //!   filters).
 //! * [`Updater`]: a Bayesian filter `update(b, a, o, rng)` that returns the posterior together with
 //!   `ln p(o | b, a)`, the quantity the multiple-model update multiplies into the hypothesis weights.
@@ -34,7 +35,7 @@ pub use mdh_reward::{
 pub use mdp::{
     ActionStats, ConstantValue, Mdp, PlanInfo, Planner, RandomMdpRollout, ValueEstimate,
 };
-pub use pomdp::{Actions, GaussianModel, ObservationModel, Pomdp, Transition};
+pub use pomdp::{Actions, FactoredPomdp, GaussianModel, ObservationModel, Pomdp, Transition};
 pub use rng::{SimRng, derive_seed, rng_from_seed};
 pub use rollout::{FixedPolicy, RandomPolicy, RolloutPolicy, StateRollout, rollout};
 pub use updater::{ActionOf, ObservationOf, Recovery, StateOf, Update, Updater};

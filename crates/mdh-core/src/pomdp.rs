@@ -225,3 +225,66 @@ pub trait GaussianModel<const N: usize, const M: usize>: Pomdp {
             .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
     }
 }
+
+/// A POMDP whose state is a product of `K` independent factors (e.g. independently moving
+/// objects): the capability a factored particle filter needs, which keeps one particle set per
+/// factor instead of one over the joint state.
+///
+/// Contract (what makes the factored filter exact in the limit of many particles):
+/// * the initial state distribution is the product of [`initial_factor`](Self::initial_factor)
+///   over `k < K`;
+/// * each factor moves independently of the others
+///   ([`factor_transition`](Self::factor_transition) depends on factor `k` and the action only);
+/// * the observation likelihood is a sum of per-factor terms,
+///   `ln p(o | s, a, s') = sum_k factor_log_likelihood(k, s_k, a, s'_k, o)`, where a factor the
+///   observation says nothing about contributes exactly 0;
+/// * the belief reward is a sum of per-factor terms likewise.
+///
+/// Under this contract the posterior stays a product over factors, so evidence about one factor
+/// never resamples (and so never impoverishes) the particles of another.
+pub trait FactoredPomdp: Pomdp {
+    /// The state of one factor.
+    type Factor: Clone + std::fmt::Debug;
+
+    /// The number of factors `K` (at least 1).
+    fn factor_count(&self) -> usize;
+
+    /// Draws factor `k` of an initial state.
+    fn initial_factor<R: Rng + ?Sized>(&self, k: usize, rng: &mut R) -> Self::Factor;
+
+    /// Draws factor `k` of the next state from its current value `s_k`.
+    fn factor_transition<R: Rng + ?Sized>(
+        &self,
+        k: usize,
+        s_k: &Self::Factor,
+        a: &Self::Action,
+        rng: &mut R,
+    ) -> Self::Factor;
+
+    /// Factor `k`'s term of `ln p(o | s, a, s')`; exactly 0 when `o` carries no information about
+    /// factor `k`. May be `-inf`; must not be NaN.
+    fn factor_log_likelihood(
+        &self,
+        k: usize,
+        s_k: &Self::Factor,
+        a: &Self::Action,
+        next_k: &Self::Factor,
+        o: &Self::Observation,
+    ) -> f64;
+
+    /// Factor `k`'s term of [`Pomdp::belief_reward`].
+    fn factor_belief_reward(
+        &self,
+        k: usize,
+        s_k: &Self::Factor,
+        a: &Self::Action,
+        next_k: &Self::Factor,
+        o: &Self::Observation,
+    ) -> f64;
+
+    /// Whether factor `k`'s value marks the state terminal (e.g. it carries the step count).
+    fn factor_is_terminal(&self, k: usize, s_k: &Self::Factor) -> bool;
+
+    /// The joint state whose factor `k` is `part(k)`, for `k < K` in order.
+    fn compose<F: FnMut(usize) -> Self::Factor>(&self, part: F) -> Self::State;
+}

@@ -71,6 +71,12 @@ pub enum BeliefConfig {
         /// (Not serialised when false, so configs without it keep their hash.)
         #[serde(default, skip_serializing_if = "std::ops::Not::not")]
         common_random_numbers: bool,
+        /// One particle set per independent factor of the state (`mdh_belief::
+        /// FactoredParticleFilter`; `particles` is then per factor) instead of one over the joint
+        /// state. Only for problems with a factored model (vdptrack: one factor per object).
+        /// Default false: the joint filter, as in the paper. (Not serialised when false.)
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        factored: bool,
     },
     /// An unscented Kalman filter per hypothesis (GM-UKF), scaled sigma points.
     Ukf {

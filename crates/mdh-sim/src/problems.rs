@@ -8,7 +8,7 @@ use crate::episode::{EpisodeHooks, EpisodeMetrics, EpisodeSetup, StepObserver, S
 use crate::planners::{FixedPlanner, RandomPlanner};
 use crate::toy::{ToyModel, ToyParams, ToyUpdater};
 use crate::{SimError, episode::TraceRecorder, run_episode};
-use mdh_belief::{ParticleFilterConfig, UkfConfig, gm_ukf, mm_pf};
+use mdh_belief::{ParticleFilterConfig, UkfConfig, gm_ukf, mm_factored_pf, mm_pf};
 use mdh_core::{
     ActionOf, Actions, ConstantValue, FixedPolicy, MdhBmdp, Pomdp, RandomPolicy, StateRollout,
     Updater,
@@ -85,6 +85,16 @@ impl ProblemConfig {
                 "belief.type",
                 belief_name(other),
                 "vdptrack supports only \"particle_filter\" (MM-PF)",
+            )),
+            (
+                Self::Sda(_),
+                BeliefConfig::ParticleFilter {
+                    factored: true, ..
+                },
+            ) => Err(ConfigError::new(
+                "belief.factored",
+                true,
+                "sda has no factored model (its belief is over one object's orbit)",
             )),
             (Self::Sda(_), BeliefConfig::Ukf { .. } | BeliefConfig::ParticleFilter { .. }) => {
                 Ok(())
@@ -286,6 +296,11 @@ fn common_random_numbers(b: &BeliefConfig) -> bool {
     )
 }
 
+/// Whether the configured particle filter is factored (one particle set per state factor).
+fn factored(b: &BeliefConfig) -> bool {
+    matches!(b, BeliefConfig::ParticleFilter { factored: true, .. })
+}
+
 fn particle_config(b: &BeliefConfig) -> mdh_core::Result<ParticleFilterConfig> {
     match b {
         BeliefConfig::ParticleFilter {
@@ -341,15 +356,16 @@ pub fn run_problem_episode(
         ProblemConfig::Vdptrack(c) => {
             let models = VdpTrack::hypotheses(&c.params, &c.ooi_mus)?;
             let pf = particle_config(&spec.config.belief)?;
-            let bmdp = mm_pf(models, pf, spec.prior.clone(), reward)?
-                .with_common_random_numbers(common_random_numbers(&spec.config.belief));
-            Ok(episode(
-                &bmdp,
-                &spec.config.planner,
-                &VdpHooks,
-                setup,
-                trace,
-            )?)
+            let crn = common_random_numbers(&spec.config.belief);
+            let (prior, planner) = (spec.prior.clone(), &spec.config.planner);
+            if factored(&spec.config.belief) {
+                let bmdp = mm_factored_pf(models, pf, prior, reward)?;
+                let bmdp = bmdp.with_common_random_numbers(crn);
+                Ok(episode(&bmdp, planner, &VdpHooks, setup, trace)?)
+            } else {
+                let bmdp = mm_pf(models, pf, prior, reward)?.with_common_random_numbers(crn);
+                Ok(episode(&bmdp, planner, &VdpHooks, setup, trace)?)
+            }
         }
         ProblemConfig::Sda(c) => {
             let models = Sda::hypotheses(&c.params)?;

@@ -3,7 +3,9 @@
 //! operator suspects that object 3 (the object of interest) does not move with its nominal `mu`.
 //!
 //! * [`VdpTrack`] is the base POMDP for one dynamics hypothesis; it implements
-//!   [`mdh_core::Pomdp`] and [`mdh_core::ObservationModel`] (for particle filters).
+//!   [`mdh_core::Pomdp`] and [`mdh_core::ObservationModel`] (for particle filters), and
+//!   [`mdh_core::FactoredPomdp`] with one factor per object ([`VdpObject`]; for a factored
+//!   particle filter, which keeps one particle set per object).
 //! * [`VdpTrack::hypotheses`] builds one model per hypothesis on object 3's `mu`
 //!   ([`PAPER_OOI_MUS`]: 1.4, 3.0, 0.75); an `MdhBmdp` over particle filters of these is the paper's
 //!   MM-PF setting.
@@ -21,7 +23,8 @@ mod oracle;
 mod params;
 
 pub use model::{
-    BEAMS, OBJECTS, VdpObservation, VdpState, VdpTrack, active_beam, rk4_step, vdp_derivative,
+    BEAMS, OBJECTS, VdpObject, VdpObservation, VdpState, VdpTrack, active_beam, rk4_step,
+    vdp_derivative,
 };
 pub use oracle::{GreedyRangePolicy, oracle_greedy_action, oracle_greedy_return};
 pub use params::{NoiseRule, PAPER_OOI_MUS, VdpTrackParams, paper_ooi_mus};

@@ -2,7 +2,7 @@
 //! detection reward.
 
 use crate::params::{NoiseRule, VdpTrackParams, validate_mu};
-use mdh_core::{Actions, Error, ObservationModel, Pomdp};
+use mdh_core::{Actions, Error, FactoredPomdp, ObservationModel, Pomdp};
 use nalgebra::Vector2;
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
@@ -32,6 +32,16 @@ impl VdpState {
     pub fn new(pos: [Vector2<f64>; OBJECTS], t: usize) -> Self {
         Self { pos, t }
     }
+}
+
+/// One object of a [`VdpState`]: its position and the decision step (the factor of the
+/// [`FactoredPomdp`] view, in which each object is filtered on its own).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VdpObject {
+    /// Position of the object.
+    pub pos: Vector2<f64>,
+    /// Decision step, as in [`VdpState::t`].
+    pub t: usize,
 }
 
 /// One observation: the 8 range readings and whether the selected object was detected.
@@ -241,6 +251,51 @@ impl VdpTrack {
         Vector2::new(s * x, s * y)
     }
 
+    /// `ln p(o | a, p'_a)`: the observation log-likelihood given the selected object's position
+    /// after the move (what both the joint and the factored likelihood evaluate).
+    #[inline]
+    fn position_log_likelihood(&self, a: usize, p: &Vector2<f64>, o: &VdpObservation) -> f64 {
+        let d = p.norm();
+        if !d.is_finite() {
+            return f64::NEG_INFINITY;
+        }
+        let active = if o.detected { active_beam(p) } else { BEAMS };
+        let mut ll = self.ln_detect[a][usize::from(!o.detected)];
+        for (k, &r) in o.ranges.iter().enumerate() {
+            if !r.is_finite() {
+                return f64::NEG_INFINITY;
+            }
+            let j = usize::from(k != active);
+            let e = r - d;
+            ll += self.ln_norm[j] - 0.5 * e * e * self.inv_var[j];
+        }
+        ll
+    }
+
+    /// One decision step of object `k` alone: `substeps` RK4 steps and the process noise per
+    /// [`NoiseRule`] (the joint [`Pomdp::transition`] steps the three objects together).
+    #[inline]
+    fn object_transition<R: Rng + ?Sized>(
+        &self,
+        k: usize,
+        p: &Vector2<f64>,
+        rng: &mut R,
+    ) -> Vector2<f64> {
+        let per_substep = self.params.noise_rule == NoiseRule::PerSubstep;
+        let rk4 = &self.rk4[k];
+        let mut p = *p;
+        for _ in 0..self.params.substeps {
+            p = rk4.step(&p);
+            if per_substep {
+                p += self.noise(rng);
+            }
+        }
+        if !per_substep {
+            p += self.noise(rng);
+        }
+        p
+    }
+
     /// The exact expected reward `p_detect[a] * |p_a|` (0 from a terminal state).
     pub fn expected_reward(&self, s: &VdpState, a: usize) -> f64 {
         if self.is_terminal(s) {
@@ -343,21 +398,80 @@ impl ObservationModel for VdpTrack {
         next_state: &VdpState,
         o: &VdpObservation,
     ) -> f64 {
-        let p = &next_state.pos[*a];
-        let d = p.norm();
-        if !d.is_finite() {
-            return f64::NEG_INFINITY;
+        self.position_log_likelihood(*a, &next_state.pos[*a], o)
+    }
+}
+
+/// The factored view: the three objects move independently, an observation is about the selected
+/// object only (the other objects' likelihood terms are 0), and the reward is the selected
+/// object's. A factored particle filter over this view keeps one particle set per object.
+impl FactoredPomdp for VdpTrack {
+    type Factor = VdpObject;
+
+    fn factor_count(&self) -> usize {
+        OBJECTS
+    }
+
+    fn initial_factor<R: Rng + ?Sized>(&self, _k: usize, rng: &mut R) -> VdpObject {
+        let [lo, hi] = self.params.initial_box;
+        let x = rng.random_range(lo..hi);
+        let y = rng.random_range(lo..hi);
+        VdpObject {
+            pos: Vector2::new(x, y),
+            t: 0,
         }
-        let active = if o.detected { active_beam(p) } else { BEAMS };
-        let mut ll = self.ln_detect[*a][usize::from(!o.detected)];
-        for (k, &r) in o.ranges.iter().enumerate() {
-            if !r.is_finite() {
-                return f64::NEG_INFINITY;
-            }
-            let j = usize::from(k != active);
-            let e = r - d;
-            ll += self.ln_norm[j] - 0.5 * e * e * self.inv_var[j];
+    }
+
+    fn factor_transition<R: Rng + ?Sized>(
+        &self,
+        k: usize,
+        s_k: &VdpObject,
+        _a: &usize,
+        rng: &mut R,
+    ) -> VdpObject {
+        VdpObject {
+            pos: self.object_transition(k, &s_k.pos, rng),
+            t: s_k.t + 1,
         }
-        ll
+    }
+
+    fn factor_log_likelihood(
+        &self,
+        k: usize,
+        _s_k: &VdpObject,
+        a: &usize,
+        next_k: &VdpObject,
+        o: &VdpObservation,
+    ) -> f64 {
+        if *a == k {
+            self.position_log_likelihood(k, &next_k.pos, o)
+        } else {
+            0.0
+        }
+    }
+
+    fn factor_belief_reward(
+        &self,
+        k: usize,
+        s_k: &VdpObject,
+        a: &usize,
+        _next_k: &VdpObject,
+        _o: &VdpObservation,
+    ) -> f64 {
+        if *a == k && s_k.t < self.params.horizon {
+            self.params.p_detect[k] * s_k.pos.norm()
+        } else {
+            0.0
+        }
+    }
+
+    fn factor_is_terminal(&self, _k: usize, s_k: &VdpObject) -> bool {
+        s_k.t >= self.params.horizon
+    }
+
+    fn compose<F: FnMut(usize) -> VdpObject>(&self, mut part: F) -> VdpState {
+        let first = part(0);
+        let pos = [first.pos, part(1).pos, part(2).pos];
+        VdpState { pos, t: first.t }
     }
 }

@@ -1,11 +1,11 @@
 //! Tests of the VDPTrack model: dynamics, beams, likelihood, generative statistics, rewards and
 //! parameter validation.
 
-use mdh_core::{Error, ObservationModel, Pomdp, rng_from_seed};
+use mdh_core::{Error, FactoredPomdp, ObservationModel, Pomdp, rng_from_seed};
 use nalgebra::Vector2;
 use vdptrack::{
-    NoiseRule, PAPER_OOI_MUS, VdpObservation, VdpState, VdpTrack, VdpTrackParams, active_beam,
-    oracle_greedy_return, rk4_step,
+    NoiseRule, OBJECTS, PAPER_OOI_MUS, VdpObject, VdpObservation, VdpState, VdpTrack,
+    VdpTrackParams, active_beam, oracle_greedy_return, rk4_step,
 };
 
 fn v(x: f64, y: f64) -> Vector2<f64> {
@@ -511,4 +511,77 @@ fn oracle_reference_matches_the_issue_measurement() {
     assert!((51.5..54.0).contains(&mean), "oracle mean {mean}");
     assert!((3.0..7.5).contains(&sd), "oracle sd {sd}");
     assert_eq!(oracle_greedy_return(&m, 11), oracle_greedy_return(&m, 11));
+}
+
+#[test]
+fn the_factored_view_is_the_joint_model_object_by_object() {
+    use rand::RngExt;
+    for rule in [NoiseRule::PerStep, NoiseRule::PerSubstep] {
+        let m = VdpTrack::new(VdpTrackParams {
+            noise_rule: rule,
+            ..VdpTrackParams::table1()
+        })
+        .unwrap();
+        let quiet = VdpTrack::new(VdpTrackParams {
+            noise_rule: rule,
+            process_noise_std: 0.0,
+            ..VdpTrackParams::table1()
+        })
+        .unwrap();
+        let mut rng = rng_from_seed(77);
+        for i in 0..200 {
+            let s = VdpState::new(
+                std::array::from_fn(|_| {
+                    v(rng.random_range(-4.0..4.0), rng.random_range(-4.0..4.0))
+                }),
+                i % 80,
+            );
+            let part = |k: usize, st: &VdpState| VdpObject {
+                pos: st.pos[k],
+                t: st.t,
+            };
+            let a = i % OBJECTS;
+            // Noise-free, each factor moves exactly as its object does in the joint step.
+            let mean = quiet.mean_step(&s);
+            for k in 0..OBJECTS {
+                let f = quiet.factor_transition(k, &part(k, &s), &a, &mut rng);
+                assert_eq!(f, part(k, &mean), "rule {rule:?}, object {k}");
+            }
+            // With the per-step rule the factors draw their noise in the joint order, so on the same
+            // random numbers the composed factor transitions are the joint transition.
+            if rule == NoiseRule::PerStep {
+                let seed = 1000 + i as u64;
+                let joint = m.transition(&s, &a, &mut rng_from_seed(seed));
+                let mut r = rng_from_seed(seed);
+                let parts: Vec<VdpObject> = (0..OBJECTS)
+                    .map(|k| m.factor_transition(k, &part(k, &s), &a, &mut r))
+                    .collect();
+                assert_eq!(m.compose(|k| parts[k]), joint);
+            }
+            // Likelihood and belief reward: the selected object's term is the joint value, the
+            // others are exactly 0.
+            let sp = m.transition(&s, &a, &mut rng);
+            let o = m.observation(&s, &a, &sp, &mut rng);
+            let terms: Vec<f64> = (0..OBJECTS)
+                .map(|k| m.factor_log_likelihood(k, &part(k, &s), &a, &part(k, &sp), &o))
+                .collect();
+            let rewards: Vec<f64> = (0..OBJECTS)
+                .map(|k| m.factor_belief_reward(k, &part(k, &s), &a, &part(k, &sp), &o))
+                .collect();
+            for k in 0..OBJECTS {
+                if k == a {
+                    assert_eq!(terms[k], m.observation_log_likelihood(&s, &a, &sp, &o));
+                    assert_eq!(rewards[k], m.belief_reward(&s, &a, &sp, &o));
+                } else {
+                    assert_eq!((terms[k], rewards[k]), (0.0, 0.0));
+                }
+            }
+            assert_eq!(
+                m.factor_is_terminal(a, &part(a, &s)),
+                m.is_terminal(&s),
+                "t = {}",
+                s.t
+            );
+        }
+    }
 }
