@@ -160,7 +160,10 @@ fn factored_filter_matches_per_factor_kalman_filters() {
             b = up.belief;
             for (k, f) in b.factors().iter().enumerate() {
                 let sum: f64 = f.weights().iter().sum();
-                assert!((sum - 1.0).abs() < 1e-12, "weights of factor {k} sum to {sum}");
+                assert!(
+                    (sum - 1.0).abs() < 1e-12,
+                    "weights of factor {k} sum to {sum}"
+                );
                 let (mean, var) = f.mean_and_covariance(|x| nalgebra::Vector1::new(*x));
                 mean_err[t][k] += (mean[0] - kf.mean[k]) / kf.var[k].sqrt();
                 var_ratio[t][k] += var[(0, 0)] / kf.var[k];
@@ -212,12 +215,21 @@ fn evidence_about_one_factor_never_reweights_another() {
         let f1 = &up.belief.factors()[1];
         // Factor 1 keeps equal weights and its full effective sample size even though the
         // filter resamples at every update: only factor 0 was reweighted.
-        assert!(f1.weights().iter().all(|&w| (w - 1.0 / 300.0).abs() < 1e-15));
+        assert!(
+            f1.weights()
+                .iter()
+                .all(|&w| (w - 1.0 / 300.0).abs() < 1e-15)
+        );
         assert!((f1.effective_sample_size() - 300.0).abs() < 1e-9);
         assert!(up.belief.factors()[0].effective_sample_size() < 300.0);
         // And its particles are the previous ones moved by the dynamics, not resampled
         // ancestors: the sample variance of the increments is q_1 (chi-square bound, 300 draws).
-        let inc: Vec<f64> = f1.particles().iter().zip(&before).map(|(a, b)| a - b).collect();
+        let inc: Vec<f64> = f1
+            .particles()
+            .iter()
+            .zip(&before)
+            .map(|(a, b)| a - b)
+            .collect();
         let var = inc.iter().map(|d| d * d).sum::<f64>() / inc.len() as f64;
         assert!((var / m.q[1] - 1.0).abs() < 0.3, "increment variance {var}");
         b = up.belief;
@@ -251,9 +263,16 @@ fn the_marginal_likelihood_is_the_observed_factors() {
     let mut rng = rng_from_seed(3);
     for t in 0..12 {
         let tr = a.step(&truth, &0, &mut rng);
-        let ua = fa.update(&ba, &0, &tr.observation, &mut rng_from_seed(t)).unwrap();
-        let ub = fb.update(&bb, &0, &tr.observation, &mut rng_from_seed(t)).unwrap();
-        assert_eq!(ua.log_marginal_likelihood, ub.log_marginal_likelihood, "step {t}");
+        let ua = fa
+            .update(&ba, &0, &tr.observation, &mut rng_from_seed(t))
+            .unwrap();
+        let ub = fb
+            .update(&bb, &0, &tr.observation, &mut rng_from_seed(t))
+            .unwrap();
+        assert_eq!(
+            ua.log_marginal_likelihood, ub.log_marginal_likelihood,
+            "step {t}"
+        );
         assert_eq!(ua.expected_reward, ub.expected_reward, "step {t}");
         assert_eq!(ua.belief.factors()[0], ub.belief.factors()[0]);
         ba = ua.belief;
@@ -307,7 +326,9 @@ fn bad_input_names_its_field() {
     let pf = FactoredParticleFilter::new(m, ParticleFilterConfig::default()).unwrap();
     let b = pf.initial_belief(&mut rng_from_seed(1)).unwrap();
     let short = mdh_belief::FactoredBelief::new(b.factors()[..1].to_vec());
-    let e = pf.update(&short, &0, &0.0, &mut rng_from_seed(2)).unwrap_err();
+    let e = pf
+        .update(&short, &0, &0.0, &mut rng_from_seed(2))
+        .unwrap_err();
     assert!(matches!(e, Error::InvalidParameter { ref field, .. } if field == "belief"));
 }
 

@@ -86,16 +86,13 @@ impl ProblemConfig {
                 belief_name(other),
                 "vdptrack supports only \"particle_filter\" (MM-PF)",
             )),
-            (
-                Self::Sda(_),
-                BeliefConfig::ParticleFilter {
-                    factored: true, ..
-                },
-            ) => Err(ConfigError::new(
-                "belief.factored",
-                true,
-                "sda has no factored model (its belief is over one object's orbit)",
-            )),
+            (Self::Sda(_), BeliefConfig::ParticleFilter { factored: true, .. }) => {
+                Err(ConfigError::new(
+                    "belief.factored",
+                    true,
+                    "sda has no factored model (its belief is over one object's orbit)",
+                ))
+            }
             (Self::Sda(_), BeliefConfig::Ukf { .. } | BeliefConfig::ParticleFilter { .. }) => {
                 Ok(())
             }
