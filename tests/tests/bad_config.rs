@@ -413,6 +413,21 @@ fn every_bad_value_is_rejected_naming_its_field() {
             "decision.eps",
         ),
         (
+            "factored particle filter for sda",
+            Box::new(sda),
+            Set(
+                "/belief",
+                json!({"type": "particle_filter", "particles": 50, "factored": true}),
+            ),
+            "belief.factored",
+        ),
+        (
+            "factored not a bool",
+            Box::new(vdp),
+            Set("/belief/factored", json!(1)),
+            "belief",
+        ),
+        (
             "sda exact belief",
             Box::new(sda),
             Set("/belief", json!({"type": "exact"})),
