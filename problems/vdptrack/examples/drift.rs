@@ -3,14 +3,16 @@
 //! change of b_H is Monte-Carlo noise of the per-hypothesis particle filters. Run in release:
 //!
 //! ```sh
-//! cargo run --release -p vdptrack --example drift -- [episodes] [table1|box05] [joint|crn|factored|factored-crn] [h1|cycle]
+//! cargo run --release -p vdptrack --example drift -- [episodes] [table1|box05] [joint|crn|factored|factored-crn] [h1|cycle] [resample threshold]
 //! ```
 //!
 //! For each particle count and fixed action, prints the mean over episodes of max(b_H) at the end
 //! (1/3 would mean no drift) and how often the decision threshold 0.8 was crossed. `factored`
 //! uses one particle filter per object (`FactoredParticleFilter`) instead of one over the joint
 //! state; `crn` runs the hypotheses' filters on common random numbers. The truth is H1 in every
-//! episode (`h1`, default) or H1, H2, H3 in turn (`cycle`).
+//! episode (`h1`, default) or H1, H2, H3 in turn (`cycle`). The resample threshold (default 0.5)
+//! is the normalised ESS below which the filters resample; 1 resamples at every step, as
+//! ParticleFilters.jl's bootstrap filter does.
 
 use mdh_belief::{ParticleFilterConfig, mm_factored_pf, mm_pf};
 use mdh_core::{
@@ -53,17 +55,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         Some("cycle") => true,
         Some(other) => return Err(format!("truth must be h1 or cycle, got {other}").into()),
     };
+    let resample_threshold: f64 = std::env::args().nth(5).map_or(Ok(0.5), |a| a.parse())?;
     let models = VdpTrack::hypotheses(&params, &PAPER_OOI_MUS)?;
     let rule = DecisionRule::new(0.2, 30)?;
     let reward = HypothesisReward::new(HypothesisRewardKind::None, 0.0, rule)?;
     println!(
-        "truth {}, {episodes} episodes of 75 steps with a fixed action rule, filters {mode}",
+        "truth {}, {episodes} episodes of 75 steps with a fixed action rule, filters {mode}, resample below ESS/n {resample_threshold}",
         if cycle { "H1, H2, H3 in turn" } else { "H1" }
     );
     for particles in [250, 1000] {
         let config = ParticleFilterConfig {
             particles,
-            ..ParticleFilterConfig::default()
+            resample_threshold,
         };
         let prior = vec![1.0 / 3.0; 3];
         if factored {

@@ -6,9 +6,13 @@
 //! ```
 //!
 //! Seeds are `0..episodes` (default 200); prints mean, standard deviation, SEM and the SEM a
-//! 50-run experiment would have.
+//! 50-run experiment would have; then, for the Table 1 preset under each OOI hypothesis, how often
+//! the oracle looks at each object (how much a pure base-reward policy would observe the OOI).
 
-use vdptrack::{NoiseRule, VdpTrack, VdpTrackParams, oracle_greedy_return};
+use mdh_core::{Pomdp, rng_from_seed};
+use vdptrack::{
+    NoiseRule, PAPER_OOI_MUS, VdpTrack, VdpTrackParams, oracle_greedy_action, oracle_greedy_return,
+};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let episodes: u64 = match std::env::args().nth(1) {
@@ -73,6 +77,36 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "{name:<46} {mean:>7.2} {sd:>7.2} {:>7.2} {:>9.2}",
             sd / n.sqrt(),
             sd / 50f64.sqrt()
+        );
+    }
+    println!(
+        "table1: share of steps the oracle looks at objects 1 / 2 / 3, and episodes with >= 5 looks at object 3"
+    );
+    for (i, model) in VdpTrack::hypotheses(&table1, &PAPER_OOI_MUS)?
+        .iter()
+        .enumerate()
+    {
+        let (mut looks, mut many) = ([0usize; 3], 0);
+        for seed in 0..episodes {
+            let mut rng = rng_from_seed(seed);
+            let mut s = model.initial_state(&mut rng);
+            let mut ooi = 0;
+            while !model.is_terminal(&s) {
+                let a = oracle_greedy_action(model, &s);
+                looks[a] += 1;
+                ooi += usize::from(a == 2);
+                s = model.step(&s, &a, &mut rng).next_state;
+            }
+            many += usize::from(ooi >= 5);
+        }
+        let total = looks.iter().sum::<usize>() as f64;
+        println!(
+            "  H{} (mu_3 = {}): {:.1} % / {:.1} % / {:.1} %; {many} of {episodes} episodes",
+            i + 1,
+            PAPER_OOI_MUS[i],
+            100.0 * looks[0] as f64 / total,
+            100.0 * looks[1] as f64 / total,
+            100.0 * looks[2] as f64 / total
         );
     }
     Ok(())
