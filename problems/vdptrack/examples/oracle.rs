@@ -7,7 +7,8 @@
 //!
 //! Seeds are `0..episodes` (default 200); prints mean, standard deviation, SEM and the SEM a
 //! 50-run experiment would have; then, for the Table 1 preset under each OOI hypothesis, how often
-//! the oracle looks at each object (how much a pure base-reward policy would observe the OOI).
+//! the oracle looks at each object (how much a pure base-reward policy would observe the OOI),
+//! and what it costs the oracle in base reward to look at the OOI in its first `k` steps.
 
 use mdh_core::{Pomdp, rng_from_seed};
 use vdptrack::{
@@ -108,6 +109,37 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             100.0 * looks[1] as f64 / total,
             100.0 * looks[2] as f64 / total
         );
+    }
+    println!(
+        "table1: oracle base reward when it must look at object 3 in steps 0..k (truth drawn per seed)"
+    );
+    let hyps = VdpTrack::hypotheses(&table1, &PAPER_OOI_MUS)?;
+    let mut base = 0.0;
+    for k in [0usize, 2, 4, 6, 8, 10, 12] {
+        let mut sum = 0.0;
+        for seed in 0..episodes {
+            let model = &hyps[seed as usize % 3];
+            let mut rng = rng_from_seed(seed);
+            let mut s = model.initial_state(&mut rng);
+            let (mut total, mut discount) = (0.0, 1.0);
+            while !model.is_terminal(&s) {
+                let a = if s.t < k {
+                    2
+                } else {
+                    oracle_greedy_action(model, &s)
+                };
+                let tr = model.step(&s, &a, &mut rng);
+                total += discount * tr.reward;
+                discount *= model.discount();
+                s = tr.next_state;
+            }
+            sum += total;
+        }
+        let mean = sum / episodes as f64;
+        if k == 0 {
+            base = mean;
+        }
+        println!("  k = {k:>2}: {mean:.2} (cost {:.2})", base - mean);
     }
     Ok(())
 }
