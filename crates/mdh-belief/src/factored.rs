@@ -9,12 +9,20 @@
 //! module) once per factor with that factor's transition and likelihood term, and a factor whose
 //! term is 0 keeps its weights (it is never resampled by another factor's evidence).
 //!
+//! Particles are propagated in batches of four through
+//! [`FactoredPomdp::factor_transitions`], so that a problem can integrate several particles in
+//! lock-step (one factor's integration is a serial dependency chain, which a joint state of
+//! several factors interleaves for free).
+//!
 //! `ln p(o | b, a)` is the sum of the factors' SIR estimates, which is exact for a product
 //! posterior; the expected reward is the sum of the factors' terms.
 
-use crate::particle::{ParticleBelief, ParticleFilterConfig, sir_update};
+use crate::particle::{ParticleBelief, ParticleFilterConfig, Propagated, select_ancestors};
 use mdh_core::{ActionOf, Error, FactoredPomdp, ObservationOf, Result, StateOf, Update, Updater};
 use rand::Rng;
+
+/// Particles propagated per call of [`FactoredPomdp::factor_transitions`].
+const BATCH: usize = 4;
 
 /// A factored particle belief: one weighted particle set per factor of the state.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,13 +119,31 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
         let mut log_marginal_likelihood = 0.0;
         let mut expected_reward = 0.0;
         let mut recovery = None;
+        let mut ancestors = Vec::new();
         for (k, bk) in b.factors.iter().enumerate() {
-            let up = sir_update(&self.config, bk, rng, |s, rng| {
+            let resampled = select_ancestors(&self.config, bk, rng, &mut ancestors)?;
+            let mut out = Propagated::new(bk.len(), resampled);
+            let parts = bk.particles();
+            // Propagate in batches (FactoredPomdp::factor_transitions), so that a problem can
+            // interleave the independent integrations of several particles.
+            let mut batches = ancestors.chunks_exact(BATCH);
+            for batch in &mut batches {
+                let prior: [&P::Factor; BATCH] = std::array::from_fn(|i| &parts[batch[i]]);
+                let next = m.factor_transitions(k, prior, a, rng);
+                for ((sp, s), &j) in next.into_iter().zip(prior).zip(batch) {
+                    let l = m.factor_log_likelihood(k, s, a, &sp, o);
+                    let r = m.factor_belief_reward(k, s, a, &sp, o);
+                    out.push(bk, j, sp, l, r);
+                }
+            }
+            for &j in batches.remainder() {
+                let s = &parts[j];
                 let sp = m.factor_transition(k, s, a, rng);
                 let l = m.factor_log_likelihood(k, s, a, &sp, o);
                 let r = m.factor_belief_reward(k, s, a, &sp, o);
-                (sp, l, r)
-            })?;
+                out.push(bk, j, sp, l, r);
+            }
+            let up = out.finish(bk)?;
             log_marginal_likelihood += up.log_marginal_likelihood;
             expected_reward += up.expected_reward;
             recovery = recovery.or(up.recovery);

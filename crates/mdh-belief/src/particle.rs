@@ -339,7 +339,9 @@ fn needs_resampling(config: &ParticleFilterConfig, ess: f64, n: usize) -> bool {
 
 /// One SIR update of `b` (the algorithm of the module documentation). `step(s, rng)` propagates
 /// one (ancestor) particle and returns `(s', ln p(o | s, a, s'), belief reward)`; it is the only
-/// model-specific part, so the joint and the factored filters share this code.
+/// model-specific part, so the joint filter is this function and the factored filter runs its
+/// three phases ([`select_ancestors`], propagation into a [`Propagated`], [`Propagated::finish`])
+/// with a batched propagation.
 pub(crate) fn sir_update<S, R, F>(
     config: &ParticleFilterConfig,
     b: &ParticleBelief<S>,
@@ -350,6 +352,26 @@ where
     R: Rng + ?Sized,
     F: FnMut(&S, &mut R) -> (S, f64, f64),
 {
+    let mut ancestors = Vec::new();
+    let resampled = select_ancestors(config, b, rng, &mut ancestors)?;
+    let mut out = Propagated::new(b.len(), resampled);
+    for &k in &ancestors {
+        let (sp, l, r) = step(&b.particles[k], rng);
+        out.push(b, k, sp, l, r);
+    }
+    out.finish(b)
+}
+
+/// Phase 1 of an SIR update: fills `ancestors` with the index of the prior particle each new
+/// particle descends from, in order, and returns whether the prior was resampled (systematic
+/// resampling when its ESS is below the threshold, one draw of `rng`; otherwise every particle
+/// is its own ancestor and `rng` is not used).
+pub(crate) fn select_ancestors<S, R: Rng + ?Sized>(
+    config: &ParticleFilterConfig,
+    b: &ParticleBelief<S>,
+    rng: &mut R,
+    ancestors: &mut Vec<usize>,
+) -> Result<bool> {
     let n = b.len();
     if n == 0 {
         return Err(Error::invalid(
@@ -358,34 +380,13 @@ where
             "a particle belief needs at least one particle to be updated",
         ));
     }
+    ancestors.clear();
+    ancestors.reserve(n);
     let resample = needs_resampling(config, b.ess, n);
-    let inv_n = 1.0 / n as f64;
-    let prior_weight = |j: usize| if resample { inv_n } else { b.weights[j] };
-    let mut particles = Vec::with_capacity(n);
-    // ln p(o | s_j, a, s'_j), or -inf where unusable; its buffer later holds the cumulative
-    // table of the posterior.
-    let mut ll = Vec::with_capacity(n);
-    let mut expected_reward = 0.0;
-    // The largest log-likelihood among particles with positive prior weight.
-    let mut max_ll = f64::NEG_INFINITY;
-
-    let mut add = |s: &S, w: f64, rng: &mut R| {
-        let (sp, l, r) = step(s, rng);
-        expected_reward += w * r;
-        // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
-        let l = if l.is_finite() && w > 0.0 {
-            l
-        } else {
-            f64::NEG_INFINITY
-        };
-        max_ll = max_ll.max(l);
-        ll.push(l);
-        particles.push(sp);
-    };
-
     if resample {
-        // Systematic resampling streamed in order: u_j = (u0 + j) / n are sorted, so the
-        // ancestor index only moves forward through the cumulative table.
+        // Systematic resampling in order: u_j = (u0 + j) / n are sorted, so the ancestor index
+        // only moves forward through the cumulative table.
+        let inv_n = 1.0 / n as f64;
         let u0: f64 = rng.random();
         let mut k = 0;
         for j in 0..n {
@@ -393,90 +394,156 @@ where
             while k + 1 < n && b.cumulative[k] <= u {
                 k += 1;
             }
-            add(&b.particles[k], inv_n, rng);
+            ancestors.push(k);
         }
     } else {
-        for (s, &w) in b.particles.iter().zip(&b.weights) {
-            add(s, w, rng);
+        ancestors.extend(0..n);
+    }
+    Ok(resample)
+}
+
+/// Phase 2 of an SIR update: the propagated particles, their log-likelihoods and the running
+/// expected reward, filled in ancestor order by [`push`](Self::push).
+pub(crate) struct Propagated<S> {
+    resampled: bool,
+    inv_n: f64,
+    particles: Vec<S>,
+    /// `ln p(o | s_j, a, s'_j)`, or -inf where unusable; later the posterior's cumulative table.
+    ll: Vec<f64>,
+    expected_reward: f64,
+    /// The largest log-likelihood among particles with positive prior weight.
+    max_ll: f64,
+}
+
+impl<S> Propagated<S> {
+    /// Room for `n` particles; `resampled` as returned by [`select_ancestors`].
+    pub(crate) fn new(n: usize, resampled: bool) -> Self {
+        Self {
+            resampled,
+            inv_n: 1.0 / n.max(1) as f64,
+            particles: Vec::with_capacity(n),
+            ll: Vec::with_capacity(n),
+            expected_reward: 0.0,
+            max_ll: f64::NEG_INFINITY,
         }
     }
 
-    if !expected_reward.is_finite() {
-        return Err(Error::filter(format!(
-            "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
-        )));
+    /// Records the next particle `sp`, propagated from ancestor `k` of `b`, with its
+    /// log-likelihood `l` and belief reward `r`.
+    #[inline]
+    pub(crate) fn push(&mut self, b: &ParticleBelief<S>, k: usize, sp: S, l: f64, r: f64) {
+        let w = if self.resampled {
+            self.inv_n
+        } else {
+            b.weights[k]
+        };
+        self.expected_reward += w * r;
+        // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
+        let l = if l.is_finite() && w > 0.0 {
+            l
+        } else {
+            f64::NEG_INFINITY
+        };
+        self.max_ll = self.max_ll.max(l);
+        self.ll.push(l);
+        self.particles.push(sp);
     }
 
-    if max_ll == f64::NEG_INFINITY {
-        // Depletion: keep the propagated particles with their prior weights.
+    /// Phase 3: weighting, the marginal likelihood and the depletion rule (module documentation).
+    pub(crate) fn finish(self, b: &ParticleBelief<S>) -> Result<Update<ParticleBelief<S>>> {
+        let Self {
+            resampled: resample,
+            inv_n,
+            particles,
+            ll,
+            expected_reward,
+            max_ll,
+        } = self;
+        let n = b.len();
+        if particles.len() != n {
+            return Err(Error::filter(format!(
+                "{} particles were propagated from a belief of {n}",
+                particles.len()
+            )));
+        }
+        let prior_weight = |j: usize| if resample { inv_n } else { b.weights[j] };
+        if !expected_reward.is_finite() {
+            return Err(Error::filter(format!(
+                "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
+            )));
+        }
+
+        if max_ll == f64::NEG_INFINITY {
+            // Depletion: keep the propagated particles with their prior weights.
+            let mut belief = ParticleBelief {
+                particles,
+                weights: (0..n).map(prior_weight).collect(),
+                cumulative: ll,
+                ess: 0.0,
+            };
+            if !belief.normalise() {
+                return Err(Error::filter("prior particle weights do not sum to 1"));
+            }
+            return Ok(Update {
+                belief,
+                log_marginal_likelihood: DEPLETED_LOG_LIKELIHOOD,
+                expected_reward,
+                recovery: Some(Recovery::ParticleDepletion),
+            });
+        }
+
+        // w'_j = w_j exp(ll_j - max ll): no logarithm of the prior weights is needed, and the sum
+        // is at least the prior weight of the best-explaining particle.
+        let mut weights = Vec::with_capacity(n);
+        let mut sum = 0.0;
+        if resample {
+            for &l in &ll {
+                let w = (l - max_ll).exp();
+                sum += w;
+                weights.push(w);
+            }
+            sum *= inv_n;
+        } else {
+            for (&l, &w0) in ll.iter().zip(&b.weights) {
+                let w = w0 * (l - max_ll).exp();
+                sum += w;
+                weights.push(w);
+            }
+        }
+        let mut log_marginal_likelihood = max_ll + sum.ln();
+        if sum < f64::MIN_POSITIVE {
+            // The particles that explain o best had (sub)normal-tiny prior weights: redo the
+            // weighting fully in log space, max-subtracted over ln w_j + ll_j.
+            let lw = |j: usize| prior_weight(j).ln() + ll[j];
+            let max_lw = (0..n).map(lw).fold(f64::NEG_INFINITY, f64::max);
+            weights.clear();
+            let mut s = 0.0;
+            for j in 0..n {
+                let w = (lw(j) - max_lw).exp();
+                s += w;
+                weights.push(w);
+            }
+            log_marginal_likelihood = max_lw + s.ln();
+        }
         let mut belief = ParticleBelief {
             particles,
-            weights: (0..n).map(prior_weight).collect(),
+            weights,
             cumulative: ll,
             ess: 0.0,
         };
-        if !belief.normalise() {
-            return Err(Error::filter("prior particle weights do not sum to 1"));
+        // Reuses the log-likelihood buffer for the cumulative table.
+        if !belief.normalise() || !log_marginal_likelihood.is_finite() {
+            return Err(Error::filter(format!(
+                "posterior weights could not be normalised (ln p(o) = {log_marginal_likelihood})"
+            )));
         }
-        return Ok(Update {
+        Ok(Update {
             belief,
-            log_marginal_likelihood: DEPLETED_LOG_LIKELIHOOD,
+            log_marginal_likelihood,
             expected_reward,
-            recovery: Some(Recovery::ParticleDepletion),
-        });
+            recovery: None,
+        })
     }
-
-    // w'_j = w_j exp(ll_j - max ll): no logarithm of the prior weights is needed, and the sum
-    // is at least the prior weight of the best-explaining particle.
-    let mut weights = Vec::with_capacity(n);
-    let mut sum = 0.0;
-    if resample {
-        for &l in &ll {
-            let w = (l - max_ll).exp();
-            sum += w;
-            weights.push(w);
-        }
-        sum *= inv_n;
-    } else {
-        for (&l, &w0) in ll.iter().zip(&b.weights) {
-            let w = w0 * (l - max_ll).exp();
-            sum += w;
-            weights.push(w);
-        }
-    }
-    let mut log_marginal_likelihood = max_ll + sum.ln();
-    if sum < f64::MIN_POSITIVE {
-        // The particles that explain o best had (sub)normal-tiny prior weights: redo the
-        // weighting fully in log space, max-subtracted over ln w_j + ll_j.
-        let lw = |j: usize| prior_weight(j).ln() + ll[j];
-        let max_lw = (0..n).map(lw).fold(f64::NEG_INFINITY, f64::max);
-        weights.clear();
-        let mut s = 0.0;
-        for j in 0..n {
-            let w = (lw(j) - max_lw).exp();
-            s += w;
-            weights.push(w);
-        }
-        log_marginal_likelihood = max_lw + s.ln();
-    }
-    let mut belief = ParticleBelief {
-        particles,
-        weights,
-        cumulative: ll,
-        ess: 0.0,
-    };
-    // Reuses the log-likelihood buffer for the cumulative table.
-    if !belief.normalise() || !log_marginal_likelihood.is_finite() {
-        return Err(Error::filter(format!(
-            "posterior weights could not be normalised (ln p(o) = {log_marginal_likelihood})"
-        )));
-    }
-    Ok(Update {
-        belief,
-        log_marginal_likelihood,
-        expected_reward,
-        recovery: None,
-    })
 }
 
 #[cfg(test)]

@@ -261,6 +261,21 @@ pub trait FactoredPomdp: Pomdp {
         rng: &mut R,
     ) -> Self::Factor;
 
+    /// Draws factor `k`'s next values for a batch of `B` particles, as `B` calls of
+    /// [`factor_transition`](Self::factor_transition) in order would (which is the default). A
+    /// problem may override it to interleave the batch's independent computations (e.g. integrate
+    /// `B` particles in lock-step), drawing its random numbers in the same order as the calls, so
+    /// that results do not depend on the batching.
+    fn factor_transitions<R: Rng + ?Sized, const B: usize>(
+        &self,
+        k: usize,
+        s: [&Self::Factor; B],
+        a: &Self::Action,
+        rng: &mut R,
+    ) -> [Self::Factor; B] {
+        s.map(|s_k| self.factor_transition(k, s_k, a, rng))
+    }
+
     /// Factor `k`'s term of `ln p(o | s, a, s')`; exactly 0 when `o` carries no information about
     /// factor `k`. May be `-inf`; must not be NaN.
     fn factor_log_likelihood(

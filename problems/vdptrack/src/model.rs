@@ -435,6 +435,32 @@ impl FactoredPomdp for VdpTrack {
         }
     }
 
+    /// With the per-step noise rule, integrates the batch in lock-step (the RK4 chains of
+    /// different particles interleave), then adds the noise particle by particle in order: the
+    /// same random numbers, in the same order, as one `factor_transition` per particle.
+    fn factor_transitions<R: Rng + ?Sized, const B: usize>(
+        &self,
+        k: usize,
+        s: [&VdpObject; B],
+        a: &usize,
+        rng: &mut R,
+    ) -> [VdpObject; B] {
+        if self.params.noise_rule == NoiseRule::PerSubstep {
+            return s.map(|s_k| self.factor_transition(k, s_k, a, rng));
+        }
+        let rk4 = &self.rk4[k];
+        let mut pos = s.map(|s_k| s_k.pos);
+        for _ in 0..self.params.substeps {
+            for p in &mut pos {
+                *p = rk4.step(p);
+            }
+        }
+        std::array::from_fn(|i| VdpObject {
+            pos: pos[i] + self.noise(rng),
+            t: s[i].t + 1,
+        })
+    }
+
     fn factor_log_likelihood(
         &self,
         k: usize,

@@ -558,6 +558,14 @@ fn the_factored_view_is_the_joint_model_object_by_object() {
                     .collect();
                 assert_eq!(m.compose(|k| parts[k]), joint);
             }
+            // The batched transition draws the same numbers in the same order as one call per
+            // particle, so it gives exactly the same values.
+            let batch: [VdpObject; 4] = std::array::from_fn(|j| part(j % OBJECTS, &s));
+            let seed = 5000 + i as u64;
+            let together = m.factor_transitions(1, batch.each_ref(), &a, &mut rng_from_seed(seed));
+            let mut r = rng_from_seed(seed);
+            let one_by_one = batch.map(|b| m.factor_transition(1, &b, &a, &mut r));
+            assert_eq!(together, one_by_one, "rule {rule:?}");
             // Likelihood and belief reward: the selected object's term is the joint value, the
             // others are exactly 0.
             let sp = m.transition(&s, &a, &mut rng);
