@@ -17,12 +17,11 @@
 //! `ln p(o | b, a)` is the sum of the factors' SIR estimates, which is exact for a product
 //! posterior; the expected reward is the sum of the factors' terms.
 
-use crate::particle::{ParticleBelief, ParticleFilterConfig, Propagated, select_ancestors};
+use crate::particle::{
+    ParticleBelief, ParticleFilterConfig, Propagated, propagate, select_ancestors,
+};
 use mdh_core::{ActionOf, Error, FactoredPomdp, ObservationOf, Result, StateOf, Update, Updater};
 use rand::Rng;
-
-/// Particles propagated per call of [`FactoredPomdp::factor_transitions`].
-const BATCH: usize = 4;
 
 /// A factored particle belief: one weighted particle set per factor of the state.
 #[derive(Debug, Clone, PartialEq)]
@@ -123,26 +122,20 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
         for (k, bk) in b.factors.iter().enumerate() {
             let resampled = select_ancestors(&self.config, bk, rng, &mut ancestors)?;
             let mut out = Propagated::new(bk.len(), resampled);
-            let parts = bk.particles();
-            // Propagate in batches (FactoredPomdp::factor_transitions), so that a problem can
-            // interleave the independent integrations of several particles.
-            let mut batches = ancestors.chunks_exact(BATCH);
-            for batch in &mut batches {
-                let prior: [&P::Factor; BATCH] = std::array::from_fn(|i| &parts[batch[i]]);
-                let next = m.factor_transitions(k, prior, a, rng);
-                for ((sp, s), &j) in next.into_iter().zip(prior).zip(batch) {
-                    let l = m.factor_log_likelihood(k, s, a, &sp, o);
-                    let r = m.factor_belief_reward(k, s, a, &sp, o);
-                    out.push(bk, j, sp, l, r);
-                }
-            }
-            for &j in batches.remainder() {
-                let s = &parts[j];
-                let sp = m.factor_transition(k, s, a, rng);
-                let l = m.factor_log_likelihood(k, s, a, &sp, o);
-                let r = m.factor_belief_reward(k, s, a, &sp, o);
-                out.push(bk, j, sp, l, r);
-            }
+            propagate(
+                bk,
+                &ancestors,
+                rng,
+                &mut out,
+                |prior, rng| m.factor_transitions(k, prior, a, rng),
+                |s, rng| m.factor_transition(k, s, a, rng),
+                |s, sp| {
+                    (
+                        m.factor_log_likelihood(k, s, a, sp, o),
+                        m.factor_belief_reward(k, s, a, sp, o),
+                    )
+                },
+            );
             let up = out.finish(bk)?;
             log_marginal_likelihood += up.log_marginal_likelihood;
             expected_reward += up.expected_reward;

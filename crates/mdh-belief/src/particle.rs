@@ -9,7 +9,9 @@
 //!    the previous one: the posterior a caller sees keeps its weights (so its mean, covariance and
 //!    ESS carry the observation's full information), and the resampled ancestors are propagated
 //!    straight into the new particle vector, so no state is ever cloned.
-//! 2. **Propagate** each (ancestor) particle with the model's generative transition.
+//! 2. **Propagate** each (ancestor) particle with the model's generative transition, four at a
+//!    time through `Pomdp::transitions` (which a problem may override to integrate a batch in
+//!    lock-step; the random numbers are drawn as one call per particle would draw them).
 //! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
 //!    `w'_j = w_j exp(ll_j - max_k ll_k)`, then normalised; the prior weights are kept (multiplied
 //!    into) when no resampling happened. (Should that sum be subnormal, because the particles that
@@ -309,12 +311,24 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
         rng: &mut R,
     ) -> Result<Update<Self::Belief>> {
         let m = &self.model;
-        sir_update(&self.config, b, rng, |s, rng| {
-            let sp = m.transition(s, a, rng);
-            let l = m.observation_log_likelihood(s, a, &sp, o);
-            let r = m.belief_reward(s, a, &sp, o);
-            (sp, l, r)
-        })
+        let mut ancestors = Vec::new();
+        let resampled = select_ancestors(&self.config, b, rng, &mut ancestors)?;
+        let mut out = Propagated::new(b.len(), resampled);
+        propagate(
+            b,
+            &ancestors,
+            rng,
+            &mut out,
+            |prior, rng| m.transitions(prior, a, rng),
+            |s, rng| m.transition(s, a, rng),
+            |s, sp| {
+                (
+                    m.observation_log_likelihood(s, a, sp, o),
+                    m.belief_reward(s, a, sp, o),
+                )
+            },
+        );
+        out.finish(b)
     }
 
     /// A particle drawn with probability `w_j`; from an empty belief, a draw of the model's
@@ -337,29 +351,46 @@ fn needs_resampling(config: &ParticleFilterConfig, ess: f64, n: usize) -> bool {
     t >= 1.0 || ess < t * n as f64
 }
 
-/// One SIR update of `b` (the algorithm of the module documentation). `step(s, rng)` propagates
-/// one (ancestor) particle and returns `(s', ln p(o | s, a, s'), belief reward)`; it is the only
-/// model-specific part, so the joint filter is this function and the factored filter runs its
-/// three phases ([`select_ancestors`], propagation into a [`Propagated`], [`Propagated::finish`])
-/// with a batched propagation.
-pub(crate) fn sir_update<S, R, F>(
-    config: &ParticleFilterConfig,
+/// Particles propagated per batched transition call ([`Pomdp::transitions`],
+/// [`mdh_core::FactoredPomdp::factor_transitions`]).
+///
+/// [`Pomdp::transitions`]: mdh_core::Pomdp::transitions
+pub(crate) const BATCH: usize = 4;
+
+/// Phase 2 of an SIR update (the algorithm of the module documentation), shared by the joint and
+/// the factored filter: propagates the prior particles of `b` named by `ancestors`, in order,
+/// [`BATCH`] at a time with `many` and the remainder with `one`, and records each new particle
+/// with `score(s, s') = (ln p(o | s, a, s'), belief reward)`.
+pub(crate) fn propagate<S, R, M, O, G>(
     b: &ParticleBelief<S>,
+    ancestors: &[usize],
     rng: &mut R,
-    mut step: F,
-) -> Result<Update<ParticleBelief<S>>>
-where
+    out: &mut Propagated<S>,
+    mut many: M,
+    mut one: O,
+    mut score: G,
+) where
     R: Rng + ?Sized,
-    F: FnMut(&S, &mut R) -> (S, f64, f64),
+    M: FnMut([&S; BATCH], &mut R) -> [S; BATCH],
+    O: FnMut(&S, &mut R) -> S,
+    G: FnMut(&S, &S) -> (f64, f64),
 {
-    let mut ancestors = Vec::new();
-    let resampled = select_ancestors(config, b, rng, &mut ancestors)?;
-    let mut out = Propagated::new(b.len(), resampled);
-    for &k in &ancestors {
-        let (sp, l, r) = step(&b.particles[k], rng);
-        out.push(b, k, sp, l, r);
+    let parts = &b.particles;
+    let mut batches = ancestors.chunks_exact(BATCH);
+    for batch in &mut batches {
+        let prior: [&S; BATCH] = std::array::from_fn(|i| &parts[batch[i]]);
+        let next = many(prior, rng);
+        for ((sp, s), &j) in next.into_iter().zip(prior).zip(batch) {
+            let (l, r) = score(s, &sp);
+            out.push(b, j, sp, l, r);
+        }
     }
-    out.finish(b)
+    for &j in batches.remainder() {
+        let s = &parts[j];
+        let sp = one(s, rng);
+        let (l, r) = score(s, &sp);
+        out.push(b, j, sp, l, r);
+    }
 }
 
 /// Phase 1 of an SIR update: fills `ancestors` with the index of the prior particle each new

@@ -82,6 +82,20 @@ pub trait Pomdp {
         rng: &mut R,
     ) -> Self::State;
 
+    /// Draws `s'` for a batch of `B` states, as `B` calls of [`transition`](Self::transition) in
+    /// order would (which is the default). Particle filters propagate through this method, so a
+    /// problem may override it to interleave the batch's independent computations (e.g.
+    /// integrate `B` states in lock-step), drawing its random numbers in the same order as the
+    /// calls, so that results do not depend on the batching.
+    fn transitions<R: Rng + ?Sized, const B: usize>(
+        &self,
+        s: [&Self::State; B],
+        a: &Self::Action,
+        rng: &mut R,
+    ) -> [Self::State; B] {
+        s.map(|s| self.transition(s, a, rng))
+    }
+
     /// Draws `o ~ Z(. | s, a, s')`.
     fn observation<R: Rng + ?Sized>(
         &self,

@@ -352,6 +352,36 @@ impl Pomdp for VdpTrack {
         VdpState { pos, t: s.t + 1 }
     }
 
+    /// With the per-step noise rule, integrates the batch in lock-step (the objects' RK4 chains
+    /// of all `B` states interleave), then adds the noise state by state, object by object: the
+    /// same random numbers, in the same order, as one `transition` per state.
+    fn transitions<R: Rng + ?Sized, const B: usize>(
+        &self,
+        s: [&VdpState; B],
+        a: &usize,
+        rng: &mut R,
+    ) -> [VdpState; B] {
+        if self.params.noise_rule == NoiseRule::PerSubstep {
+            return s.map(|s| self.transition(s, a, rng));
+        }
+        let mut pos = s.map(|s| s.pos);
+        for _ in 0..self.params.substeps {
+            for p in &mut pos {
+                self.substep(p);
+            }
+        }
+        std::array::from_fn(|i| {
+            let mut p = pos[i];
+            for q in &mut p {
+                *q += self.noise(rng);
+            }
+            VdpState {
+                pos: p,
+                t: s[i].t + 1,
+            }
+        })
+    }
+
     fn observation<R: Rng + ?Sized>(
         &self,
         _s: &VdpState,

@@ -558,6 +558,12 @@ fn the_factored_view_is_the_joint_model_object_by_object() {
                     .collect();
                 assert_eq!(m.compose(|k| parts[k]), joint);
             }
+            let states: [VdpState; 4] = std::array::from_fn(|j| VdpState::new(s.pos, s.t + j));
+            let seed = 9000 + i as u64;
+            let together = m.transitions(states.each_ref(), &a, &mut rng_from_seed(seed));
+            let mut r = rng_from_seed(seed);
+            let one_by_one = states.map(|st| m.transition(&st, &a, &mut r));
+            assert_eq!(together, one_by_one, "rule {rule:?}");
             // The batched transition draws the same numbers in the same order as one call per
             // particle, so it gives exactly the same values.
             let batch: [VdpObject; 4] = std::array::from_fn(|j| part(j % OBJECTS, &s));
