@@ -9,7 +9,7 @@
 //! module) once per factor with that factor's transition and likelihood term, and a factor whose
 //! term is 0 keeps its weights (it is never resampled by another factor's evidence).
 //!
-//! Particles are propagated in batches of four through
+//! Particles are propagated in batches of eight through
 //! [`FactoredPomdp::factor_transitions`], so that a problem can integrate several particles in
 //! lock-step (one factor's integration is a serial dependency chain, which a joint state of
 //! several factors interleaves for free).

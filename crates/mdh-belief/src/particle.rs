@@ -9,7 +9,7 @@
 //!    the previous one: the posterior a caller sees keeps its weights (so its mean, covariance and
 //!    ESS carry the observation's full information), and the resampled ancestors are propagated
 //!    straight into the new particle vector, so no state is ever cloned.
-//! 2. **Propagate** each (ancestor) particle with the model's generative transition, four at a
+//! 2. **Propagate** each (ancestor) particle with the model's generative transition, eight at a
 //!    time through `Pomdp::transitions` (which a problem may override to integrate a batch in
 //!    lock-step; the random numbers are drawn as one call per particle would draw them).
 //! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
@@ -355,7 +355,7 @@ fn needs_resampling(config: &ParticleFilterConfig, ess: f64, n: usize) -> bool {
 /// [`mdh_core::FactoredPomdp::factor_transitions`]).
 ///
 /// [`Pomdp::transitions`]: mdh_core::Pomdp::transitions
-pub(crate) const BATCH: usize = 4;
+pub(crate) const BATCH: usize = 8;
 
 /// Phase 2 of an SIR update (the algorithm of the module documentation), shared by the joint and
 /// the factored filter: propagates the prior particles of `b` named by `ancestors`, in order,
