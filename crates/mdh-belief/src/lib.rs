@@ -11,9 +11,9 @@
 //! * [`FactoredParticleFilter`]: one SIR particle set per independent factor of a
 //!   [`FactoredPomdp`] (e.g. independently moving objects), so that evidence about one factor
 //!   never resamples another's particles.
-//! * [`MmPf`], [`MmFactoredPf`] and [`GmUkf`]: the multiple-model updaters of the paper, which are simply
+//! * [`MmPf`], [`MmFactoredPf`] and [`GmUkf`]: the multiple-model updaters, which are simply
 //!   [`mdh_core::MdhBmdp`] over one of these filters per hypothesis (the multiple-model layer is
-//!   written once, in mdh-core).
+//!   written once, in mdh-core); `MmPf` and `GmUkf` are the paper's.
 //!
 //! [`ObservationModel`]: mdh_core::ObservationModel
 //! [`FactoredPomdp`]: mdh_core::FactoredPomdp
