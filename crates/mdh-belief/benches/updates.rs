@@ -1,5 +1,6 @@
 //! Criterion benchmarks of the belief updates on a self-contained VDPTrack-sized model: three
-//! Van der Pol objects (6-D state), RK4 with 2 substeps, an 8-beam Gaussian range likelihood.
+//! Van der Pol objects (6-D state), RK4 with 2 substeps, an 8-beam Gaussian range likelihood. The
+//! model overrides `Pomdp::transitions` to integrate the filter's batches in lock-step.
 //!
 //! * `mm_pf/update/{100,250,1000}`: the full MM-PF update (3 hypotheses x n particles).
 //! * `pf/update/250`: one hypothesis' particle filter alone.
@@ -77,6 +78,31 @@ impl VdpTrack {
         s
     }
 
+    /// [`Self::rk4`] on `B` states in lock-step, so that their dependent stage chains interleave.
+    fn rk4_many<const B: usize>(&self, s: [S6; B]) -> [S6; B] {
+        let deriv = |s: &S6| {
+            let mut d = S6::zeros();
+            for i in 0..3 {
+                let (x, y) = (s[2 * i], s[2 * i + 1]);
+                d[2 * i] = self.mu[i] * (x - x * x * x * (1.0 / 3.0) - y);
+                d[2 * i + 1] = x * self.inv_mu[i];
+            }
+            d
+        };
+        let h = DT / SUBSTEPS as f64;
+        let mut s = s;
+        for _ in 0..SUBSTEPS {
+            let k1 = s.each_ref().map(deriv);
+            let k2: [S6; B] = std::array::from_fn(|j| deriv(&(s[j] + k1[j] * (0.5 * h))));
+            let k3: [S6; B] = std::array::from_fn(|j| deriv(&(s[j] + k2[j] * (0.5 * h))));
+            let k4: [S6; B] = std::array::from_fn(|j| deriv(&(s[j] + k3[j] * h)));
+            for j in 0..B {
+                s[j] += (k1[j] + (k2[j] + k3[j]) * 2.0 + k4[j]) * (h / 6.0);
+            }
+        }
+        s
+    }
+
     fn beams(&self, s: &S6) -> [f64; BEAMS] {
         std::array::from_fn(|k| {
             let [px, py] = self.sensors[k];
@@ -109,6 +135,16 @@ impl Pomdp for VdpTrack {
     }
     fn transition<R: Rng + ?Sized>(&self, s: &S6, _: &(), rng: &mut R) -> S6 {
         self.rk4(s) + S6::from_fn(|_, _| SIGMA_PROCESS * rng.sample::<f64, _>(StandardNormal))
+    }
+    /// Lock-step integration, then the noise state by state (the draws of one call per state).
+    fn transitions<R: Rng + ?Sized, const B: usize>(
+        &self,
+        s: [&S6; B],
+        _: &(),
+        rng: &mut R,
+    ) -> [S6; B] {
+        self.rk4_many(s.map(|s| *s))
+            .map(|x| x + S6::from_fn(|_, _| SIGMA_PROCESS * rng.sample::<f64, _>(StandardNormal)))
     }
     fn observation<R: Rng + ?Sized>(&self, _: &S6, _: &(), sp: &S6, rng: &mut R) -> [f64; BEAMS] {
         let b = self.beams(sp);
