@@ -54,41 +54,26 @@ impl VdpTrack {
         }
     }
 
+    /// The Van der Pol field of the three objects.
+    fn deriv(&self, s: &S6) -> S6 {
+        let mut d = S6::zeros();
+        for i in 0..3 {
+            let (x, y) = (s[2 * i], s[2 * i + 1]);
+            d[2 * i] = self.mu[i] * (x - x * x * x * (1.0 / 3.0) - y);
+            d[2 * i + 1] = x * self.inv_mu[i];
+        }
+        d
+    }
+
     /// RK4 with `SUBSTEPS` substeps on the whole 6-vector. (A per-object scalar version measured
     /// about 30% slower: the four stages are a dependent chain, and the vector form uses SIMD.)
     fn rk4(&self, s: &S6) -> S6 {
-        let deriv = |s: &S6| {
-            let mut d = S6::zeros();
-            for i in 0..3 {
-                let (x, y) = (s[2 * i], s[2 * i + 1]);
-                d[2 * i] = self.mu[i] * (x - x * x * x * (1.0 / 3.0) - y);
-                d[2 * i + 1] = x * self.inv_mu[i];
-            }
-            d
-        };
-        let h = DT / SUBSTEPS as f64;
-        let mut s = *s;
-        for _ in 0..SUBSTEPS {
-            let k1 = deriv(&s);
-            let k2 = deriv(&(s + k1 * (0.5 * h)));
-            let k3 = deriv(&(s + k2 * (0.5 * h)));
-            let k4 = deriv(&(s + k3 * h));
-            s += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-        }
-        s
+        self.rk4_many([*s])[0]
     }
 
     /// [`Self::rk4`] on `B` states in lock-step, so that their dependent stage chains interleave.
     fn rk4_many<const B: usize>(&self, s: [S6; B]) -> [S6; B] {
-        let deriv = |s: &S6| {
-            let mut d = S6::zeros();
-            for i in 0..3 {
-                let (x, y) = (s[2 * i], s[2 * i + 1]);
-                d[2 * i] = self.mu[i] * (x - x * x * x * (1.0 / 3.0) - y);
-                d[2 * i + 1] = x * self.inv_mu[i];
-            }
-            d
-        };
+        let deriv = |s: &S6| self.deriv(s);
         let h = DT / SUBSTEPS as f64;
         let mut s = s;
         for _ in 0..SUBSTEPS {
