@@ -392,6 +392,18 @@ fn every_bad_value_is_rejected_naming_its_field() {
             "belief",
         ),
         (
+            "tree_particles zero",
+            Box::new(vdp),
+            Set("/belief/tree_particles", json!(0)),
+            "belief.tree_particles",
+        ),
+        (
+            "tree_particles above the real belief's",
+            Box::new(vdp),
+            Set("/belief/tree_particles", json!(21)),
+            "belief.tree_particles",
+        ),
+        (
             "ukf for vdptrack",
             Box::new(vdp),
             Set(

@@ -115,3 +115,51 @@ fn seeds_do_not_depend_on_the_shard() {
         assert_eq!(union, all, "shards of {n} must partition the units");
     }
 }
+
+/// `belief.tree_particles` equal to the real belief's count is no reduction: identical records
+/// (and the hash differs, so the two never share a folder); fewer tree particles plan from a
+/// smaller belief, with the same real-belief stream, so the runs differ but stay valid.
+#[test]
+fn tree_particles_equal_to_particles_changes_nothing() {
+    let run = |tree: Option<usize>, factored: bool| {
+        let mut v = mdh_tests::vdptrack_tiny_config("unused");
+        if let Some(n) = tree {
+            v["belief"]["tree_particles"] = serde_json::json!(n);
+        }
+        if factored {
+            v["belief"]["factored"] = serde_json::json!(true);
+        }
+        let spec = spec_of(&v).unwrap();
+        let dir = scratch(&format!("tree-particles-{tree:?}-{factored}"));
+        let out = mdh_experiment::run_experiment(
+            &spec,
+            &RunOptions {
+                threads: 2,
+                quiet: true,
+                output: Some(dir.clone()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        (spec.hash.clone(), untimed(&out.records))
+    };
+    for factored in [false, true] {
+        let (h0, plain) = run(None, factored);
+        let (h1, same) = run(Some(20), factored);
+        assert_ne!(h0, h1);
+        let strip = |rs: Vec<mdh_experiment::RunRecord>| {
+            rs.into_iter()
+                .map(|mut r| {
+                    r.config_hash.clear();
+                    r
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(strip(plain.clone()), strip(same));
+        let (_, small) = run(Some(5), factored);
+        assert_eq!(small.len(), plain.len());
+        assert_ne!(strip(small.clone()), strip(plain));
+        assert!(small.iter().all(|r| r.trace.iter().all(|s| s.queries == 15)));
+    }
+}

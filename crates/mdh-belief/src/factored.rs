@@ -20,7 +20,9 @@
 use crate::particle::{
     ParticleBelief, ParticleFilterConfig, Propagated, propagate, select_ancestors,
 };
-use mdh_core::{ActionOf, Error, FactoredPomdp, ObservationOf, Result, StateOf, Update, Updater};
+use mdh_core::{
+    ActionOf, Error, FactoredPomdp, ObservationOf, ReduceBelief, Result, StateOf, Update, Updater,
+};
 use rand::Rng;
 
 /// A factored particle belief: one weighted particle set per factor of the state.
@@ -142,6 +144,24 @@ impl<P: FactoredPomdp> FactoredParticleFilter<P> {
             ));
         }
         Ok(())
+    }
+}
+
+impl<P: FactoredPomdp> ReduceBelief for FactoredParticleFilter<P> {
+    /// Every factor with more than `n` particles reduced by [`ParticleBelief::systematic`].
+    fn reduce(&self, b: &Self::Belief, n: usize) -> Self::Belief {
+        FactoredBelief::new(
+            b.factors
+                .iter()
+                .map(|p| {
+                    if p.len() <= n {
+                        p.clone()
+                    } else {
+                        p.systematic(n)
+                    }
+                })
+                .collect(),
+        )
     }
 }
 

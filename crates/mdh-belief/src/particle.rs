@@ -36,7 +36,7 @@
 //! weights kept) and `step` (the update above without the reward).
 
 use mdh_core::{ActionOf, Error, ObservationModel, ObservationOf, Recovery, Result, StateOf};
-use mdh_core::{Filter, FilterStep, ParticleModel, Update, Updater};
+use mdh_core::{Filter, FilterStep, ParticleModel, ReduceBelief, Update, Updater};
 use nalgebra::{SMatrix, SVector};
 use rand::{Rng, RngExt};
 
@@ -272,6 +272,22 @@ impl<S> ParticleBelief<S> {
         Some(&self.particles[self.index_of(rng.random::<f64>())])
     }
 
+    /// `n` equally weighted particles by systematic resampling with the fixed offset 1/2: the
+    /// `j`-th is the particle where the cumulative weight passes `(j + 1/2) / n`. Deterministic
+    /// (no random numbers); an empty belief stays empty.
+    pub fn systematic(&self, n: usize) -> Self
+    where
+        S: Clone,
+    {
+        if self.particles.is_empty() || n == 0 {
+            return Self::uniform(Vec::new());
+        }
+        let states = (0..n)
+            .map(|j| self.particles[self.index_of((0.5 + j as f64) / n as f64)].clone())
+            .collect();
+        Self::uniform(states)
+    }
+
     /// `sum_j w_j f(s_j)`.
     pub fn expectation<F: FnMut(&S) -> f64>(&self, mut f: F) -> f64 {
         self.particles
@@ -426,6 +442,17 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
 
     fn expectation<F: FnMut(&StateOf<Self>) -> f64>(&self, b: &Self::Belief, f: F) -> f64 {
         b.expectation(f)
+    }
+}
+
+impl<P: ObservationModel> ReduceBelief for ParticleFilter<P> {
+    /// [`ParticleBelief::systematic`] to `n` particles when `b` has more.
+    fn reduce(&self, b: &Self::Belief, n: usize) -> Self::Belief {
+        if b.len() <= n {
+            b.clone()
+        } else {
+            b.systematic(n)
+        }
     }
 }
 

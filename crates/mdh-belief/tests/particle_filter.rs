@@ -367,3 +367,43 @@ fn tiny_prior_weights_of_the_best_particles_are_handled() {
     let w1 = 1.0 / (1.0 + (l0 - l1).exp());
     assert!((u.belief.weights()[1] - w1).abs() < 1e-12);
 }
+
+/// PFT-DPW's in-tree particle budget: a belief reduced to `n` particles is deterministic, equally
+/// weighted, keeps the weighted mean up to the systematic grid's error, and stays at `n`
+/// particles through later updates; the joint belief keeps `b_H`, `t` and the decision.
+#[test]
+fn reduced_beliefs_are_deterministic_and_keep_their_size() {
+    use mdh_core::ReduceBelief;
+    let pf = ParticleFilter::new(Static::new(0.0), cfg(200, 0.5)).unwrap();
+    let mut rng = rng_from_seed(8);
+    let b = pf.initial_belief(&mut rng).unwrap();
+    // An uneven weighting: one observation at 1.5.
+    let b = pf.update(&b, &(), &1.5, &mut rng).unwrap().belief;
+    let mean = b.expectation(|s| *s);
+    let r = pf.reduce(&b, 20);
+    assert_eq!(r.len(), 20);
+    assert!(r.weights().iter().all(|w| (w - 0.05).abs() < 1e-15));
+    // Systematic resampling: every particle's count is within one of n w_j, so the mean of a
+    // state in [0, 5) moves by at most 5 * (number of distinct states) / n.
+    assert!((r.expectation(|s| *s) - mean).abs() < 5.0 * 5.0 / 20.0);
+    assert_eq!(pf.reduce(&b, 20).particles(), r.particles()); // no random numbers
+    assert_eq!(pf.reduce(&b, 500).particles(), b.particles()); // not larger: a clone
+    assert_eq!(pf.update(&r, &(), &1.0, &mut rng).unwrap().belief.len(), 20);
+
+    let mdp = mm_pf(
+        vec![Static::new(0.0), Static::new(2.0)],
+        cfg(200, 0.5),
+        vec![0.5, 0.5],
+        no_reward(),
+    )
+    .unwrap();
+    let jb = mdp.initial_belief(&mut rng).unwrap();
+    let (jb, _) = mdp.update(&jb, &(), &1.5, &mut rng).unwrap();
+    let small = mdp.reduced_belief(&jb, 10);
+    assert_eq!(small.hypothesis_probs(), jb.hypothesis_probs());
+    assert_eq!(small.t(), jb.t());
+    assert_eq!(small.decision(), jb.decision());
+    assert!(small.beliefs().iter().all(|b| b.len() == 10));
+    let (next, _) = mdp.update(&small, &(), &1.0, &mut rng).unwrap();
+    assert!(next.beliefs().iter().all(|b| b.len() == 10));
+}

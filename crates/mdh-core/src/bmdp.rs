@@ -16,7 +16,7 @@ use crate::multiple::HypothesisOutcome;
 use crate::{
     ActionOf, MixtureBelief, MixtureUpdateInfo, MultipleModel, ObservationOf, rng_from_seed,
 };
-use crate::{Actions, Error, Mdp, Pomdp, Recovery, Result, Updater};
+use crate::{Actions, Error, Mdp, Pomdp, Recovery, ReduceBelief, Result, Updater};
 use mdh_reward::{Decision, DecisionRule, HypothesisReward};
 use rand::{Rng, RngExt};
 
@@ -37,6 +37,15 @@ impl<B> JointBelief<B> {
             mixture: MixtureBelief::new(probs, beliefs, t)?,
             decision: None,
         })
+    }
+
+    /// The same `b_H`, step and decision with every conditional belief replaced by
+    /// `f(i, b_x[i])` (e.g. a smaller particle set for planning: [`MdhBmdp::reduced_belief`]).
+    pub fn map_beliefs<C>(&self, f: impl FnMut(usize, &B) -> C) -> JointBelief<C> {
+        JointBelief {
+            mixture: self.mixture.map_beliefs(f),
+            decision: self.decision,
+        }
     }
 
     /// Number of hypotheses `n`.
@@ -367,6 +376,15 @@ fn check_discount<U: Updater>(updaters: &[U]) -> Result<f64> {
         ));
     }
     Ok(d)
+}
+
+impl<U: ReduceBelief> MdhBmdp<U> {
+    /// `b` with every hypothesis' belief reduced to at most `n` particles
+    /// ([`ReduceBelief::reduce`]); `b_H`, the step and the decision are unchanged. PFT-DPW's
+    /// in-tree particle budget: plan from this, keep updating the real `b`.
+    pub fn reduced_belief(&self, b: &JointBelief<U::Belief>, n: usize) -> JointBelief<U::Belief> {
+        b.map_beliefs(|i, bi| self.updaters()[i].reduce(bi, n))
+    }
 }
 
 impl<U: Updater> Mdp for MdhBmdp<U> {

@@ -54,7 +54,7 @@ pub use multiple::{
 pub use pomdp::{Actions, FactoredPomdp, GaussianModel, ObservationModel, Pomdp, Transition};
 pub use rng::{SimRng, derive_seed, rng_from_seed};
 pub use rollout::{FixedPolicy, RandomPolicy, RolloutPolicy, StateRollout, rollout};
-pub use updater::{ActionOf, ObservationOf, Recovery, StateOf, Update, Updater};
+pub use updater::{ActionOf, ObservationOf, Recovery, ReduceBelief, StateOf, Update, Updater};
 
 /// The versions of nalgebra, rand and rand_distr this crate is built with, so that a user need
 /// not pin them: `mdh_core::nalgebra::SVector`, `mdh_core::rand::Rng`.

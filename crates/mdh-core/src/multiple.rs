@@ -120,6 +120,21 @@ impl<B> MixtureBelief<B> {
         self.t
     }
 
+    /// The same `b_H` and step with every conditional belief replaced by `f(i, b_x[i])`.
+    pub fn map_beliefs<C>(&self, mut f: impl FnMut(usize, &B) -> C) -> MixtureBelief<C> {
+        MixtureBelief {
+            log_probs: self.log_probs.clone(),
+            probs: self.probs.clone(),
+            beliefs: self
+                .beliefs
+                .iter()
+                .enumerate()
+                .map(|(i, b)| f(i, b))
+                .collect(),
+            t: self.t,
+        }
+    }
+
     /// The most probable hypothesis and its probability.
     pub fn map_hypothesis(&self) -> (usize, f64) {
         mdh_reward::argmax(&self.probs).unwrap_or((0, 1.0))

@@ -72,3 +72,13 @@ pub type StateOf<U> = <<U as Updater>::Model as Pomdp>::State;
 pub type ActionOf<U> = <<U as Updater>::Model as Pomdp>::Action;
 /// The observation type of an updater's model.
 pub type ObservationOf<U> = <<U as Updater>::Model as Pomdp>::Observation;
+
+/// An updater whose beliefs can be represented by fewer particles: the in-tree particle budget of
+/// PFT-DPW, where the planner's belief nodes carry `n` particles per hypothesis while the real
+/// belief keeps its own count. Every later update of a reduced belief keeps its size.
+pub trait ReduceBelief: Updater {
+    /// A belief of at most `n` equally weighted particles representing `b`, drawn
+    /// deterministically (no random numbers, so planning from it consumes the same random stream
+    /// as planning from `b`); a clone of `b` when it has `n` particles or fewer.
+    fn reduce(&self, b: &Self::Belief, n: usize) -> Self::Belief;
+}

@@ -138,6 +138,13 @@ pub struct ParticleFilterOptions {
     /// the paper. (Not serialised when false.)
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub factored: bool,
+    /// Particles per hypothesis (per factor when factored) that the planner's belief nodes
+    /// carry: PFT-DPW's in-tree particle budget. At every plan step the root is reduced
+    /// deterministically from the real belief (`mdh_core::ReduceBelief`), and the real belief
+    /// keeps `particles`. In `1..=particles`; default: the same as the real belief (no
+    /// reduction, the paper's setting). (Not serialised when absent.)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tree_particles: Option<usize>,
 }
 
 /// Takes the multiple-model fields out of the object and hands the rest to
@@ -156,12 +163,20 @@ impl<'de> Deserialize<'de> for ParticleFilterOptions {
         };
         let common_random_numbers = flag("common_random_numbers")?;
         let factored = flag("factored")?;
+        let tree_particles = match map.remove("tree_particles") {
+            None => None,
+            Some(v) => Some(
+                usize::deserialize(v)
+                    .map_err(|e| D::Error::custom(format!("tree_particles: {e}")))?,
+            ),
+        };
         let filter = ParticleFilterConfig::deserialize(serde_json::Value::Object(map))
             .map_err(D::Error::custom)?;
         Ok(Self {
             filter,
             common_random_numbers,
             factored,
+            tree_particles,
         })
     }
 }
@@ -745,8 +760,10 @@ fn check_memory(c: &Config, problem: &dyn ResolvedProblem) -> Result<(), ConfigE
     };
     // A factored filter keeps `particles` per factor; counting whole states bounds it above.
     let per_particle = (problem.state_bytes() + 2 * std::mem::size_of::<f64>()) as f64;
-    let bytes =
-        beliefs * problem.facts().hypotheses as f64 * o.filter.particles as f64 * per_particle;
+    let tree_particles = o.tree_particles.unwrap_or(o.filter.particles);
+    let bytes = problem.facts().hypotheses as f64
+        * per_particle
+        * (2.0 * o.filter.particles as f64 + (beliefs - 2.0) * tree_particles as f64);
     if bytes > MAX_BELIEF_BYTES {
         return Err(ConfigError::new(
             "belief.particles",
@@ -754,7 +771,7 @@ fn check_memory(c: &Config, problem: &dyn ResolvedProblem) -> Result<(), ConfigE
             format!(
                 "the planner's beliefs would need about {:.1} GiB per worker ({} hypotheses x \
                  particles x {per_particle} bytes x {beliefs} tree beliefs), more than the {:.0} GiB \
-                 allowed: use fewer particles or tree queries",
+                 allowed: use fewer particles, tree_particles or tree queries",
                 bytes / 1024f64.powi(3),
                 problem.facts().hypotheses,
                 MAX_BELIEF_BYTES / 1024f64.powi(3)
@@ -778,10 +795,22 @@ pub struct ProblemFacts {
 /// The belief's own values, checked by the library's `validate` (one rule per field).
 fn check_belief(b: &BeliefConfig, problem: &dyn ResolvedProblem) -> Result<(), ConfigError> {
     match b {
-        BeliefConfig::ParticleFilter(o) => o
-            .filter
-            .validate()
-            .map_err(|e| ConfigError::from_core("belief", e)),
+        BeliefConfig::ParticleFilter(o) => {
+            o.filter
+                .validate()
+                .map_err(|e| ConfigError::from_core("belief", e))?;
+            match o.tree_particles {
+                Some(n) if n == 0 || n > o.filter.particles => Err(ConfigError::new(
+                    "belief.tree_particles",
+                    n,
+                    format!(
+                        "must lie in 1..={} (the real belief's particles)",
+                        o.filter.particles
+                    ),
+                )),
+                _ => Ok(()),
+            }
+        }
         BeliefConfig::Ukf(u) => u
             .validate(problem.ukf_dimension().unwrap_or(0))
             .map_err(|e| ConfigError::from_core("belief", e)),

@@ -9,6 +9,10 @@
 //! * [`mode_traces_panel`] (Fig. 3): every run's trace of each model's probability at one sweep
 //!   point, split into its Alternative mode (full lines: the runs where the model is true) and
 //!   its Null mode (dashed: the runs where it is not).
+//!
+//! And one panel for comparisons across experiments (docs/experiments/planners.md):
+//! [`grouped_bars_panel`], one group of bars per row (e.g. per reward), one bar per series (e.g.
+//! per planner and time budget), each with its error bar.
 
 use crate::config::Spec;
 use crate::plots::{COLORS, Chart, hypothesis_trace, mean_true_probability};
@@ -155,6 +159,58 @@ pub fn mode_traces_panel(title: &str, spec: &Spec, records: &[RunRecord], point:
         .collect();
     legend.push(("full: Alternative (true)".into(), "black"));
     legend.push(("dashed: Null (not true)".into(), "black"));
+    c.legend(&legend);
+    c.finish()
+}
+
+/// One series of [`grouped_bars_panel`]: its legend label and one value per group (`None`: no
+/// bar in that group).
+pub struct BarSeries {
+    /// Legend label, e.g. `DPW 0.1 s`.
+    pub label: String,
+    /// One value (mean and its standard error) per group.
+    pub values: Vec<Option<MeanSem>>,
+}
+
+/// Grouped bars with error bars: group `g` (labelled `groups[g]` under the axis) holds one bar
+/// per series, side by side in the series' colour. The value axis starts at 0 when every value
+/// is positive and otherwise spans the values and their error bars.
+pub fn grouped_bars_panel(
+    title: &str,
+    ylabel: &str,
+    groups: &[String],
+    series: &[BarSeries],
+) -> String {
+    let values = series.iter().flat_map(|s| s.values.iter().flatten());
+    let (lo, hi) = values.fold((0.0f64, 0.0f64), |(lo, hi), m| {
+        (lo.min(m.mean - m.sem), hi.max(m.mean + m.sem))
+    });
+    let span = (hi - lo).max(1e-9);
+    let (lo, hi) = (
+        if lo < 0.0 { lo - 0.05 * span } else { 0.0 },
+        hi + 0.08 * span,
+    );
+    let n = groups.len().max(1) as f64;
+    let mut c = Chart::categorical(title, ylabel, (-0.5, n - 0.5), (lo, hi));
+    let k = series.len().max(1) as f64;
+    let width = 0.8 / k;
+    for (i, s) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        for (g, v) in s.values.iter().enumerate() {
+            let Some(m) = v else { continue };
+            let x0 = g as f64 - 0.4 + width * i as f64;
+            c.bar_from(x0, x0 + width * 0.9, 0.0, m.mean, color);
+            c.error_bar(x0 + width * 0.45, m);
+        }
+    }
+    for (g, label) in groups.iter().enumerate() {
+        c.label_below(g as f64, label);
+    }
+    let legend: Vec<(String, &str)> = series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.label.clone(), COLORS[i % COLORS.len()]))
+        .collect();
     c.legend(&legend);
     c.finish()
 }

@@ -75,6 +75,21 @@ impl Chart {
         x: (f64, f64),
         y: (f64, f64),
     ) -> Self {
+        Self::build(title, xlabel, ylabel, x, y, true)
+    }
+    /// A chart whose x axis is categorical: no numeric x ticks (label the categories with
+    /// [`Chart::label_below`]).
+    pub(crate) fn categorical(title: &str, ylabel: &str, x: (f64, f64), y: (f64, f64)) -> Self {
+        Self::build(title, "", ylabel, x, y, false)
+    }
+    fn build(
+        title: &str,
+        xlabel: &str,
+        ylabel: &str,
+        x: (f64, f64),
+        y: (f64, f64),
+        x_ticks: bool,
+    ) -> Self {
         let pad = |(a, b): (f64, f64)| {
             if (b - a).abs() < 1e-12 {
                 (a - 1.0, b + 1.0)
@@ -110,7 +125,7 @@ impl Chart {
             c.pw(),
             c.ph()
         );
-        for t in ticks(c.x.0, c.x.1) {
+        for t in ticks(c.x.0, c.x.1).into_iter().filter(|_| x_ticks) {
             let px = c.px(t);
             let _ = writeln!(
                 c.svg,
@@ -184,14 +199,29 @@ impl Chart {
         );
     }
     fn bar(&mut self, x0: f64, x1: f64, y: f64, color: &str) {
+        self.bar_from(x0, x1, self.y.0.max(0.0), y, color);
+    }
+    /// A bar between the values `from` and `to` (either order), clipped to the value axis.
+    pub(crate) fn bar_from(&mut self, x0: f64, x1: f64, from: f64, to: f64, color: &str) {
+        let clip = |v: f64| v.clamp(self.y.0, self.y.1);
         let (a, b) = (self.px(x0), self.px(x1));
-        let (top, base) = (self.py(y.max(self.y.0)), self.py(self.y.0.max(0.0)));
+        let (p, q) = (self.py(clip(from)), self.py(clip(to)));
         let _ = writeln!(
             self.svg,
             "<rect x=\"{a:.2}\" y=\"{:.2}\" width=\"{:.2}\" height=\"{:.2}\" fill=\"{color}\"/>",
-            top.min(base),
+            p.min(q),
             b - a,
-            (base - top).abs()
+            (p - q).abs()
+        );
+    }
+    /// A category label under the x axis at `x`.
+    pub(crate) fn label_below(&mut self, x: f64, s: &str) {
+        let _ = writeln!(
+            self.svg,
+            "<text x=\"{:.2}\" y=\"{:.2}\" text-anchor=\"middle\" font-size=\"11\">{}</text>",
+            self.px(x),
+            self.top + self.ph() + 32.0,
+            esc(s)
         );
     }
     pub(crate) fn error_bar(&mut self, x: f64, m: &MeanSem) {

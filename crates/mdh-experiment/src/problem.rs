@@ -14,7 +14,8 @@ use crate::results::Reference;
 use crate::run::{EpisodeOutput, Job, run_bmdp};
 use mdh_belief::{gm_ukf, mm_factored_pf, mm_pf};
 use mdh_core::{
-    DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp, Updater,
+    DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp, ReduceBelief,
+    Updater,
 };
 use mdh_sim::{EpisodeMetrics, EpisodeSetup};
 use serde::Serialize;
@@ -149,7 +150,7 @@ impl<M: Pomdp> Beliefs<M> {
             Arc::new(move |models, job| {
                 let updaters = models.into_iter().map(&make).collect();
                 let bmdp = MdhBmdp::new(updaters, job.spec.prior.clone(), job.reward())?;
-                run_bmdp(&bmdp, job)
+                run_bmdp(&bmdp, job, None)
             }),
         )
     }
@@ -165,17 +166,20 @@ type MmBuilder<M, U> = fn(
 ) -> mdh_core::Result<MdhBmdp<U>>;
 
 /// The episode of a multiple-model particle filter built by `build`, with the config's common
-/// random numbers option.
+/// random numbers and in-tree particle budget (`tree_particles`) options.
 fn particle_episode<M, U>(build: MmBuilder<M, U>) -> EpisodeFn<M>
 where
     M: ObservationModel + Clone + Send + Sync + 'static,
-    U: Updater<Model = M> + 'static,
+    U: ReduceBelief<Model = M> + 'static,
 {
     Arc::new(move |models, job| {
         let o = job.particle_filter()?;
         let bmdp = build(models, o.filter, job.spec.prior.clone(), job.reward())?
             .with_common_random_numbers(o.common_random_numbers);
-        run_bmdp(&bmdp, job)
+        match o.tree_particles {
+            Some(n) => run_bmdp(&bmdp, job, Some(&|b| bmdp.reduced_belief(b, n))),
+            None => run_bmdp(&bmdp, job, None),
+        }
     })
 }
 
@@ -211,7 +215,7 @@ impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
                     return Err(job.wrong_belief("ukf"));
                 };
                 let bmdp = gm_ukf::<M, N, K>(models, *cfg, job.spec.prior.clone(), job.reward())?;
-                run_bmdp(&bmdp, job)
+                run_bmdp(&bmdp, job, None)
             }),
         )
     }

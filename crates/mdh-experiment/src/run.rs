@@ -8,11 +8,14 @@ use crate::config::{
 use crate::problem::Labels;
 use crate::record::{RunRecord, StepRecord, TraceRecorder};
 use mdh_core::{
-    Actions, ConstantValue, FixedPolicy, HypothesisReward, MdhBmdp, ObservationModel, Pomdp,
-    RandomPolicy, StateRollout, Updater,
+    ActionOf, Actions, ConstantValue, FixedPolicy, HypothesisReward, JointBelief, MdhBmdp,
+    ObservationModel, PlanInfo, Planner, Pomdp, RandomPolicy, StateRollout, Updater,
 };
 use mdh_planner::{Dpw, FixedPlanner, FoRollout, MdhPomcpow, RandomPlanner};
-use mdh_sim::{DecisionMetrics, EpisodeMetrics, EpisodeSetup, Unit, simulate, unit_seed};
+use mdh_sim::{
+    DecisionMetrics, EpisodeEnd, EpisodeMetrics, EpisodeSetup, Observer, SimError, Unit, simulate,
+    unit_seed,
+};
 
 /// What one episode produced: its metrics and its per-step trace (empty when not recorded).
 pub(crate) type EpisodeOutput = (EpisodeMetrics, Vec<StepRecord>);
@@ -50,11 +53,65 @@ impl<M: Pomdp> Job<'_, M> {
     }
 }
 
+/// Plans from the real belief reduced by `reduce` (PFT-DPW's in-tree particle budget,
+/// `belief.tree_particles`): the planner's tree starts from, and keeps, the smaller particle sets,
+/// while the loop goes on updating the real belief.
+struct ReducedRoot<'a, P: Planner> {
+    inner: &'a mut P,
+    reduce: &'a dyn Fn(&P::Belief) -> P::Belief,
+}
+
+impl<P: Planner> Planner for ReducedRoot<'_, P> {
+    type Belief = P::Belief;
+    type Action = P::Action;
+    fn action<R: mdh_core::rand::Rng + ?Sized>(
+        &mut self,
+        b: &P::Belief,
+        rng: &mut R,
+    ) -> mdh_core::Result<(P::Action, PlanInfo<P::Action>)> {
+        self.inner.action(&(self.reduce)(b), rng)
+    }
+}
+
+/// [`simulate`] with `planner`, through [`ReducedRoot`] when there is a reduction.
+fn episode<U, P, O>(
+    world: &U::Model,
+    bmdp: &MdhBmdp<U>,
+    planner: &mut P,
+    setup: &EpisodeSetup,
+    observer: &mut O,
+    reduce: RootReduction<'_, U::Belief>,
+) -> Result<EpisodeEnd, SimError>
+where
+    U: Updater,
+    P: Planner<Belief = JointBelief<U::Belief>, Action = ActionOf<U>>,
+    O: Observer<U::Model, MdhBmdp<U>>,
+{
+    match reduce {
+        Some(reduce) => simulate(
+            world,
+            bmdp,
+            &mut ReducedRoot {
+                inner: planner,
+                reduce,
+            },
+            setup,
+            observer,
+        ),
+        None => simulate(world, bmdp, planner, setup, observer),
+    }
+}
+
+/// How an episode's planner sees the real belief: as it is, or reduced for the tree.
+pub(crate) type RootReduction<'a, B> = Option<&'a dyn Fn(&JointBelief<B>) -> JointBelief<B>>;
+
 /// Runs one episode of `bmdp` with the spec's planner: the true world is the true hypothesis'
-/// model (fixed by the config or drawn from the prior with the episode's seed).
+/// model (fixed by the config or drawn from the prior with the episode's seed). With `reduce`,
+/// every plan starts from the reduced real belief.
 pub(crate) fn run_bmdp<U: Updater>(
     bmdp: &MdhBmdp<U>,
     job: &Job<'_, U::Model>,
+    reduce: RootReduction<'_, U::Belief>,
 ) -> Result<EpisodeOutput, ExperimentError>
 where
     U::Model: ObservationModel + Clone,
@@ -80,34 +137,54 @@ where
         TraceRecorder::new(labels, job.trace),
     );
     let setup = &job.setup;
+    let obs = &mut observer;
     match &job.spec.config.planner {
-        PlannerConfig::Random {} => simulate(
+        PlannerConfig::Random {} => episode(
             world,
             bmdp,
             &mut RandomPlanner::new(bmdp),
             setup,
-            &mut observer,
+            obs,
+            reduce,
         )?,
-        PlannerConfig::Fixed { action } => {
-            let a = nth_action(world, *action)?;
-            simulate(world, bmdp, &mut FixedPlanner::new(a), setup, &mut observer)?
-        }
+        PlannerConfig::Fixed { action } => episode(
+            world,
+            bmdp,
+            &mut FixedPlanner::new(nth_action(world, *action)?),
+            setup,
+            obs,
+            reduce,
+        )?,
         PlannerConfig::Dpw(o) => {
             let cfg = o.search.clone();
             match &o.rollout {
-                RolloutConfig::Random {} => {
-                    let mut p = Dpw::new(bmdp, cfg, StateRollout(RandomPolicy))?;
-                    simulate(world, bmdp, &mut p, setup, &mut observer)?
-                }
+                RolloutConfig::Random {} => episode(
+                    world,
+                    bmdp,
+                    &mut Dpw::new(bmdp, cfg, StateRollout(RandomPolicy))?,
+                    setup,
+                    obs,
+                    reduce,
+                )?,
                 RolloutConfig::Fixed { action } => {
                     let a = nth_action(world, *action)?;
-                    let mut p = Dpw::new(bmdp, cfg, StateRollout(FixedPolicy(a)))?;
-                    simulate(world, bmdp, &mut p, setup, &mut observer)?
+                    episode(
+                        world,
+                        bmdp,
+                        &mut Dpw::new(bmdp, cfg, StateRollout(FixedPolicy(a)))?,
+                        setup,
+                        obs,
+                        reduce,
+                    )?
                 }
-                RolloutConfig::Constant { value } => {
-                    let mut p = Dpw::new(bmdp, cfg, ConstantValue(*value))?;
-                    simulate(world, bmdp, &mut p, setup, &mut observer)?
-                }
+                RolloutConfig::Constant { value } => episode(
+                    world,
+                    bmdp,
+                    &mut Dpw::new(bmdp, cfg, ConstantValue(*value))?,
+                    setup,
+                    obs,
+                    reduce,
+                )?,
             }
         }
         PlannerConfig::Pomcpow(o) => {
@@ -115,16 +192,16 @@ where
             match &o.rollout {
                 RolloutConfig::Random {} => {
                     let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(RandomPolicy))?;
-                    simulate(world, bmdp, &mut p.for_bmdp(bmdp), setup, &mut observer)?
+                    episode(world, bmdp, &mut p.for_bmdp(bmdp), setup, obs, reduce)?
                 }
                 RolloutConfig::Fixed { action } => {
                     let a = nth_action(world, *action)?;
                     let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(FixedPolicy(a)))?;
-                    simulate(world, bmdp, &mut p.for_bmdp(bmdp), setup, &mut observer)?
+                    episode(world, bmdp, &mut p.for_bmdp(bmdp), setup, obs, reduce)?
                 }
                 RolloutConfig::Constant { value } => {
                     let p = MdhPomcpow::from_bmdp(bmdp, cfg, ConstantValue(*value))?;
-                    simulate(world, bmdp, &mut p.for_bmdp(bmdp), setup, &mut observer)?
+                    episode(world, bmdp, &mut p.for_bmdp(bmdp), setup, obs, reduce)?
                 }
             }
         }
