@@ -160,6 +160,10 @@ fn tree_particles_equal_to_particles_changes_nothing() {
         let (_, small) = run(Some(5), factored);
         assert_eq!(small.len(), plain.len());
         assert_ne!(strip(small.clone()), strip(plain));
-        assert!(small.iter().all(|r| r.trace.iter().all(|s| s.queries == 15)));
+        assert!(
+            small
+                .iter()
+                .all(|r| r.trace.iter().all(|s| s.queries == 15))
+        );
     }
 }

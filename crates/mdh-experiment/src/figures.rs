@@ -170,6 +170,8 @@ pub struct BarSeries {
     pub label: String,
     /// One value (mean and its standard error) per group.
     pub values: Vec<Option<MeanSem>>,
+    /// Fill colour (an SVG colour); `None` takes the next of the default palette.
+    pub color: Option<String>,
 }
 
 /// Grouped bars with error bars: group `g` (labelled `groups[g]` under the axis) holds one bar
@@ -194,8 +196,14 @@ pub fn grouped_bars_panel(
     let mut c = Chart::categorical(title, ylabel, (-0.5, n - 0.5), (lo, hi));
     let k = series.len().max(1) as f64;
     let width = 0.8 / k;
+    let color_of = |i: usize, s: &BarSeries| -> String {
+        s.color
+            .clone()
+            .unwrap_or_else(|| COLORS[i % COLORS.len()].to_string())
+    };
     for (i, s) in series.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
+        let color = color_of(i, s);
+        let color = color.as_str();
         for (g, v) in s.values.iter().enumerate() {
             let Some(m) = v else { continue };
             let x0 = g as f64 - 0.4 + width * i as f64;
@@ -206,10 +214,15 @@ pub fn grouped_bars_panel(
     for (g, label) in groups.iter().enumerate() {
         c.label_below(g as f64, label);
     }
-    let legend: Vec<(String, &str)> = series
+    let colors: Vec<String> = series
         .iter()
         .enumerate()
-        .map(|(i, s)| (s.label.clone(), COLORS[i % COLORS.len()]))
+        .map(|(i, s)| color_of(i, s))
+        .collect();
+    let legend: Vec<(String, &str)> = series
+        .iter()
+        .zip(&colors)
+        .map(|(s, c)| (s.label.clone(), c.as_str()))
         .collect();
     c.legend(&legend);
     c.finish()
