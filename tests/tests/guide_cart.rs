@@ -51,7 +51,7 @@ impl Pomdp for Cart {
         let v: f64 = rng.sample(StandardNormal);
         sp.0 + NOISE[*a] * v
     }
-    fn reward(&self, _: &Self::State, a: &usize, _: &Self::State, _: &f64) -> f64 {
+    fn reward(&self, _: &Self::State, a: &usize, _: &Self::State) -> f64 {
         if *a == 1 { -0.1 } else { 0.0 }
     }
 }

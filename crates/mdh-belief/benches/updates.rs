@@ -135,7 +135,7 @@ impl Pomdp for VdpTrack {
         let b = self.beams(sp);
         std::array::from_fn(|k| b[k] + SIGMA_BEAM * rng.sample::<f64, _>(StandardNormal))
     }
-    fn reward(&self, _: &S6, _: &(), sp: &S6, _: &[f64; BEAMS]) -> f64 {
+    fn reward(&self, _: &S6, _: &(), sp: &S6) -> f64 {
         -sp.norm_squared()
     }
 }
@@ -277,7 +277,7 @@ impl Pomdp for Trivial {
     fn observation<R: Rng + ?Sized>(&self, _: &S6, _: &(), sp: &S6, _: &mut R) -> f64 {
         sp[0]
     }
-    fn reward(&self, _: &S6, _: &(), sp: &S6, _: &f64) -> f64 {
+    fn reward(&self, _: &S6, _: &(), sp: &S6) -> f64 {
         sp[1]
     }
 }

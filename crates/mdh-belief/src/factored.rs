@@ -15,7 +15,10 @@
 //! several factors interleaves for free).
 //!
 //! `ln p(o | b, a)` is the sum of the factors' SIR estimates, which is exact for a product
-//! posterior; the expected reward is the sum of the factors' terms.
+//! posterior; the expected reward is the sum of the factors' terms
+//! ([`FactoredPomdp::factor_reward`]). [`Updater::expectation`] of a general function of the
+//! joint state is exact by enumerating the product of the factors' particles (cost `n^K`);
+//! [`FactoredBelief::sum_expectation`] is the `O(n K)` exact answer for sums of per-factor terms.
 
 use crate::particle::{
     ParticleBelief, ParticleFilterConfig, Propagated, propagate, select_ancestors,
@@ -39,7 +42,24 @@ impl<F> FactoredBelief<F> {
     pub fn factors(&self) -> &[ParticleBelief<F>] {
         &self.factors
     }
+
+    /// `E[sum_k f(k, s_k)] = sum_k E_{b_k}[f(k, s_k)]`: the exact expectation of a sum of
+    /// per-factor terms under the product belief, by linearity, in `O(n K)` calls of `f`. (A
+    /// general function of several factors needs the product enumeration of
+    /// [`FactoredParticleFilter`]'s [`Updater::expectation`].)
+    pub fn sum_expectation<G: FnMut(usize, &F) -> f64>(&self, mut f: G) -> f64 {
+        self.factors
+            .iter()
+            .enumerate()
+            .map(|(k, p)| p.expectation(|s| f(k, s)))
+            .sum()
+    }
 }
+
+/// The largest number of joint states (combinations of one positive-weight particle per factor)
+/// that [`FactoredParticleFilter`]'s exact [`Updater::expectation`] enumerates, `2^24`; beyond it
+/// the expectation panics rather than run for hours.
+pub const MAX_PRODUCT_STATES: usize = 1 << 24;
 
 /// A particle filter with one SIR particle set per factor of a [`FactoredPomdp`] (see the module
 /// documentation). `config.particles` is the number of particles *per factor*.
@@ -70,7 +90,7 @@ impl<F> FactoredBelief<F> {
 ///         -> f64 {
 ///         sp[*a] + rng.sample::<f64, _>(StandardNormal)
 ///     }
-///     fn reward(&self, _: &[f64; 2], _: &usize, _: &[f64; 2], _: &f64) -> f64 { 0.0 }
+///     fn reward(&self, _: &[f64; 2], _: &usize, _: &[f64; 2]) -> f64 { 0.0 }
 /// }
 ///
 /// impl FactoredPomdp for Walks {
@@ -86,9 +106,7 @@ impl<F> FactoredBelief<F> {
 ///     fn factor_log_likelihood(&self, k: usize, _: &f64, a: &usize, x: &f64, o: &f64) -> f64 {
 ///         if k == *a { -0.5 * (o - x).powi(2) } else { 0.0 } // exactly 0: says nothing
 ///     }
-///     fn factor_belief_reward(&self, _: usize, _: &f64, _: &usize, _: &f64, _: &f64) -> f64 {
-///         0.0
-///     }
+///     fn factor_reward(&self, _: usize, _: &f64, _: &usize, _: &f64) -> f64 { 0.0 }
 ///     fn factor_is_terminal(&self, _: usize, _: &f64) -> bool { false }
 ///     fn compose<F: FnMut(usize) -> f64>(&self, part: F) -> [f64; 2] { std::array::from_fn(part) }
 /// }
@@ -194,7 +212,7 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
                 |s, sp| {
                     (
                         m.factor_log_likelihood(k, s, a, sp, o),
-                        m.factor_belief_reward(k, s, a, sp, o),
+                        m.factor_reward(k, s, a, sp),
                     )
                 },
             );
@@ -223,31 +241,76 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
         })
     }
 
-    /// A deterministic `O(n K)` estimate of `E[f(s)]` under the product belief: every factor is
-    /// resampled systematically with the fixed offset 1/2 to `n` (the largest particle count)
-    /// equally weighted draws, and the `j`-th draws of all factors form the `j`-th joint state.
-    /// Exact for a function of a single factor whose particles all have weight `1/n`.
+    /// The exact `E[f(s)]` under the product belief `b(s) = prod_k b_k(s_k)`: `f` summed over
+    /// every joint state made of one particle per factor, weighted by the product of the
+    /// particles' weights (particles of weight 0 are skipped). Exact for any `f`, at the cost of
+    /// one call of `f` per joint state, `prod_k n_k` of them (`n^K`, e.g. `250^3 ~ 1.6e7` for
+    /// three objects of 250 particles); 0 when a factor has no particle.
+    ///
+    /// There is no cheaper exact answer for a general function of several factors: pairing the
+    /// factors' particles instead (the `j`-th of each) costs `O(n K)` but correlates the factors,
+    /// which are independent (two factors with particles `{0, 1}` and `f = x0 x1`: 0.5 instead
+    /// of 0.25). For a sum of per-factor terms use [`FactoredBelief::sum_expectation`] (exact,
+    /// `O(n K)`); for a Monte Carlo estimate of anything else, average `f` over
+    /// [`sample_state`](Updater::sample_state) draws.
+    ///
+    /// # Panics
+    ///
+    /// When the product has more than [`MAX_PRODUCT_STATES`] joint states of positive weight (the
+    /// enumeration would not finish in reasonable time); use one of the alternatives above.
     fn expectation<G: FnMut(&StateOf<Self>) -> f64>(&self, b: &Self::Belief, mut f: G) -> f64 {
-        let n = b.factors.iter().map(|p| p.len()).max().unwrap_or(0);
-        if n == 0 || b.factors.iter().any(|p| p.is_empty()) {
+        // The positive-weight particles of each factor, as (index, weight).
+        let support: Vec<Vec<(usize, f64)>> = b
+            .factors
+            .iter()
+            .map(|p| {
+                p.weights()
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, w)| **w > 0.0)
+                    .map(|(j, w)| (j, *w))
+                    .collect()
+            })
+            .collect();
+        if support.is_empty() || support.iter().any(Vec::is_empty) {
             return 0.0;
         }
-        let mut cursor = vec![0usize; b.factors.len()];
+        let count = support
+            .iter()
+            .try_fold(1usize, |acc, s| acc.checked_mul(s.len()))
+            .filter(|&c| c <= MAX_PRODUCT_STATES);
+        assert!(
+            count.is_some(),
+            "FactoredParticleFilter::expectation would enumerate more than {MAX_PRODUCT_STATES} \
+             joint states (particles per factor: {:?}); use FactoredBelief::sum_expectation for a \
+             sum of per-factor terms, or average over sample_state draws",
+            support.iter().map(Vec::len).collect::<Vec<_>>()
+        );
+        // An odometer over the joint states, the last factor turning fastest.
+        let mut digit = vec![0usize; support.len()];
         let mut acc = 0.0;
-        for j in 0..n {
-            let u = (0.5 + j as f64) / n as f64;
-            for (c, p) in cursor.iter_mut().zip(&b.factors) {
-                let cum = p.cumulative();
-                while *c + 1 < p.len() && cum[*c] <= u {
-                    *c += 1;
-                }
+        loop {
+            let mut w = 1.0;
+            for (d, s) in digit.iter().zip(&support) {
+                w *= s[*d].1;
             }
             let s = self
                 .model
-                .compose(|k| b.factors[k].particles()[cursor[k]].clone());
-            acc += f(&s);
+                .compose(|k| b.factors[k].particles()[support[k][digit[k]].0].clone());
+            acc += w * f(&s);
+            let mut k = digit.len();
+            loop {
+                if k == 0 {
+                    return acc;
+                }
+                k -= 1;
+                digit[k] += 1;
+                if digit[k] < support[k].len() {
+                    break;
+                }
+                digit[k] = 0;
+            }
         }
-        acc / n as f64
     }
 
     /// Terminal when, for some factor `k`, at least half of its mass is on values that

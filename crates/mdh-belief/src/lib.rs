@@ -80,7 +80,7 @@ mod particle;
 mod sample;
 mod ukf;
 
-pub use factored::{FactoredBelief, FactoredParticleFilter};
+pub use factored::{FactoredBelief, FactoredParticleFilter, MAX_PRODUCT_STATES};
 pub use particle::{
     DEPLETED_LOG_LIKELIHOOD, MAX_PARTICLES, ParticleBelief, ParticleFilter, ParticleFilterConfig,
 };

@@ -236,11 +236,6 @@ impl<S> ParticleBelief<S> {
         &self.weights
     }
 
-    /// The cumulative weights (exactly 1 from the last positive weight on).
-    pub(crate) fn cumulative(&self) -> &[f64] {
-        &self.cumulative
-    }
-
     /// The number of particles.
     pub fn len(&self) -> usize {
         self.particles.len()
@@ -408,7 +403,7 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
             |s, sp| {
                 (
                     m.observation_log_likelihood(s, a, sp, o),
-                    m.belief_reward(s, a, sp, o),
+                    m.reward(s, a, sp),
                 )
             },
         );
@@ -662,7 +657,7 @@ impl<S> Propagated<S> {
         let prior_weight = |j: usize| if resample { inv_n } else { b.weights[j] };
         if !expected_reward.is_finite() {
             return Err(Error::filter(format!(
-                "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
+                "the model's reward gave a non-finite expected reward ({expected_reward})"
             )));
         }
 

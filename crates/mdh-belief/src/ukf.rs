@@ -13,7 +13,7 @@
 //! covariance, the gain from a Cholesky solve of `S` (never an explicit inverse), and
 //! `ln N(y; 0, S)` from the same factor. The log-likelihood of the observation is the sum over the
 //! blocks (zero blocks: a pure prediction with log-likelihood 0). Covariances are symmetrised
-//! after every step. The update's expected reward is `sum_i Wm_i belief_reward(X_i, a, f(X_i), o)`
+//! after every step. The update's expected reward is `sum_i Wm_i reward(X_i, a, f(X_i))`
 //! over the prior's sigma points `X_i` and their noise-free transitions.
 //!
 //! **Positive definiteness.** When a Cholesky factorisation fails, the filter adds diagonal jitter
@@ -420,7 +420,7 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Core<N, M> for Pomd
         let m = self.0;
         let s0 = m.with_state_vector(c, x);
         let next0 = m.mean_transition(&s0, a);
-        let r = o.map_or(0.0, |o| m.belief_reward(&s0, a, &next0, o));
+        let r = o.map_or(0.0, |_| m.reward(&s0, a, &next0));
         (m.state_vector(&next0), next0, m.process_noise(&s0, a), r)
     }
     fn point(
@@ -433,7 +433,7 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Core<N, M> for Pomd
         let m = self.0;
         let s = m.with_state_vector(c, x);
         let sp = m.mean_transition(&s, a);
-        let r = o.map_or(0.0, |o| m.belief_reward(&s, a, &sp, o));
+        let r = o.map_or(0.0, |_| m.reward(&s, a, &sp));
         (m.state_vector(&sp), r)
     }
     fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N> {
@@ -627,7 +627,7 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
         }
         if !expected_reward.is_finite() {
             return Err(Error::filter(format!(
-                "the model's belief_reward gave a non-finite expected reward ({expected_reward})"
+                "the model's reward gave a non-finite expected reward ({expected_reward})"
             )));
         }
         // The posterior must itself be factorisable, so that sampling and the next update work.

@@ -48,7 +48,7 @@ impl Pomdp for TwoWalks {
         let v: f64 = rng.sample(StandardNormal);
         sp[0] + 0.5 * v
     }
-    fn reward(&self, _: &[f64; 2], _: &usize, _: &[f64; 2], _: &f64) -> f64 {
+    fn reward(&self, _: &[f64; 2], _: &usize, _: &[f64; 2]) -> f64 {
         0.0
     }
 }

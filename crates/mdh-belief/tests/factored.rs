@@ -1,7 +1,10 @@
 //! The factored particle filter against exact answers: two independent scalar random walks, one
 //! of which the action observes, so the exact posterior is one scalar Kalman filter per factor.
 
-use mdh_belief::{FactoredParticleFilter, ParticleFilterConfig, mm_factored_pf};
+use mdh_belief::{
+    FactoredBelief, FactoredParticleFilter, MAX_PRODUCT_STATES, ParticleBelief,
+    ParticleFilterConfig, mm_factored_pf,
+};
 use mdh_core::{
     Actions, DecisionRule, Error, FactoredPomdp, HypothesisReward, HypothesisRewardKind, Pomdp,
     Updater, derive_seed, rng_from_seed,
@@ -57,7 +60,7 @@ impl Pomdp for Walks {
         let z: f64 = rng.sample(StandardNormal);
         next[*a] + self.r.sqrt() * z
     }
-    fn reward(&self, s: &[f64; K], a: &usize, _next: &[f64; K], _o: &f64) -> f64 {
+    fn reward(&self, s: &[f64; K], a: &usize, _next: &[f64; K]) -> f64 {
         s[*a]
     }
 }
@@ -83,7 +86,7 @@ impl FactoredPomdp for Walks {
     fn factor_log_likelihood(&self, k: usize, _s: &f64, a: &usize, next: &f64, o: &f64) -> f64 {
         if *a == k { self.ll(*next, *o) } else { 0.0 }
     }
-    fn factor_belief_reward(&self, k: usize, s: &f64, a: &usize, _next: &f64, _o: &f64) -> f64 {
+    fn factor_reward(&self, k: usize, s: &f64, a: &usize, _next: &f64) -> f64 {
         if *a == k { *s } else { 0.0 }
     }
     fn factor_is_terminal(&self, _k: usize, _s: &f64) -> bool {
@@ -309,6 +312,41 @@ fn sampling_and_expectation_follow_the_factors() {
         }
     }
     assert!(!pf.is_terminal(&b));
+}
+
+#[test]
+fn expectation_is_the_product_expectation() {
+    let pf = FactoredParticleFilter::new(model(), ParticleFilterConfig::default()).unwrap();
+    // Two independent factors, each {0, 1} equally weighted: E[x0 x1] = E[x0] E[x1] = 1/4.
+    // (Pairing the factors' j-th systematic draws gives (0, 0) and (1, 1), so 1/2.)
+    let coin = ParticleBelief::uniform(vec![0.0, 1.0]);
+    let b = FactoredBelief::new(vec![coin.clone(), coin]);
+    assert_eq!(pf.expectation(&b, |s| s[0] * s[1]), 0.25);
+    assert_eq!(pf.expectation(&b, |s| (s[0] - s[1]).abs()), 0.5);
+    // Unequal weights and sizes, and a zero-weight particle (skipped): x0 in {0, 1} w.p.
+    // (1/4, 3/4), x1 in {2, 5, 7} w.p. (1/2, 1/2, 0).
+    let b = FactoredBelief::new(vec![
+        ParticleBelief::from_weighted(vec![0.0, 1.0], vec![1.0, 3.0]).unwrap(),
+        ParticleBelief::from_weighted(vec![2.0, 5.0, 7.0], vec![1.0, 1.0, 0.0]).unwrap(),
+    ]);
+    assert!((pf.expectation(&b, |s| s[0] * s[1]) - 0.75 * 3.5).abs() < 1e-15);
+    let max = 0.25 * (0.5 * 2.0 + 0.5 * 5.0) + 0.75 * (0.5 * 2.0 + 0.5 * 5.0);
+    assert!((pf.expectation(&b, |s| s[0].max(s[1])) - max).abs() < 1e-15);
+    assert!((pf.expectation(&b, |_| 1.0) - 1.0).abs() < 1e-15);
+    // A sum of per-factor terms, exactly and in O(n K): E[x0 + x1^2] = 3/4 + (4 + 25) / 2.
+    let e = b.sum_expectation(|k, x| if k == 0 { *x } else { x * x });
+    assert!((e - (0.75 + 14.5)).abs() < 1e-15);
+    assert!((pf.expectation(&b, |s| s[0] + s[1] * s[1]) - e).abs() < 1e-12);
+}
+
+#[test]
+#[should_panic(expected = "sum_expectation")]
+fn expectation_refuses_a_product_too_large_to_enumerate() {
+    let pf = FactoredParticleFilter::new(model(), ParticleFilterConfig::default()).unwrap();
+    let n = (MAX_PRODUCT_STATES as f64).sqrt() as usize + 1;
+    let many = ParticleBelief::uniform(vec![0.0; n]);
+    let b = FactoredBelief::new(vec![many.clone(), many]);
+    pf.expectation(&b, |s| s[0] * s[1]);
 }
 
 #[test]

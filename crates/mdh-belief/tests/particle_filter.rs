@@ -64,7 +64,7 @@ impl Pomdp for Static {
     fn observation<R: Rng + ?Sized>(&self, _: &f64, _: &(), sp: &f64, _: &mut R) -> f64 {
         *sp
     }
-    fn reward(&self, _: &f64, _: &(), sp: &f64, _: &f64) -> f64 {
+    fn reward(&self, _: &f64, _: &(), sp: &f64) -> f64 {
         *sp
     }
 }

@@ -44,7 +44,7 @@ impl Pomdp for TwoBlocks {
     fn observation<R: Rng + ?Sized>(&self, _: &V2, _: &(), _: &V2, _: &mut R) -> Vec<f64> {
         Vec::new()
     }
-    fn reward(&self, _: &V2, _: &(), _: &V2, _: &Vec<f64>) -> f64 {
+    fn reward(&self, _: &V2, _: &(), _: &V2) -> f64 {
         0.0
     }
 }

@@ -141,7 +141,7 @@ pub struct MdhUpdateInfo {
 ///     fn observation<R: Rng + ?Sized>(&self, _: &usize, _: &(), _: &usize, rng: &mut R) -> bool {
 ///         rng.random::<f64>() < self.0
 ///     }
-///     fn reward(&self, _: &usize, _: &(), _: &usize, _: &bool) -> f64 { -1.0 }
+///     fn reward(&self, _: &usize, _: &(), _: &usize) -> f64 { -1.0 }
 /// }
 ///
 /// /// The exact filter: the state is known, so the belief is the step count itself.

@@ -34,7 +34,7 @@ pub struct Transition<S, O> {
     pub next_state: S,
     /// The observation `o ~ Z(. | a, s')`.
     pub observation: O,
-    /// The reward `R(s, a, s', o)`.
+    /// The realised reward `R(s, a, s', o)` ([`Pomdp::sampled_reward`]).
     pub reward: f64,
 }
 
@@ -43,6 +43,13 @@ pub struct Transition<S, O> {
 /// The three parts [`transition`](Self::transition), [`observation`](Self::observation) and
 /// [`reward`](Self::reward) are separate so that a particle filter can propagate particles without
 /// drawing observations; [`step`](Self::step) composes them.
+///
+/// Rewards come in two methods so that a belief's reward is right by construction:
+/// [`reward`](Self::reward)`(s, a, s')` is the reward with the observation averaged out, which
+/// beliefs are scored with, and [`sampled_reward`](Self::sampled_reward)`(s, a, s', o)` is the
+/// realised reward that [`step`](Self::step) returns, by default the same. Only a problem whose
+/// reward depends on the observation overrides `sampled_reward`; it cannot score a belief with
+/// the realised observation by mistake, since `reward` never sees one.
 pub trait Pomdp {
     /// Underlying state `s` (include the step count when the problem has a horizon).
     type State: Clone + std::fmt::Debug;
@@ -105,27 +112,33 @@ pub trait Pomdp {
         rng: &mut R,
     ) -> Self::Observation;
 
-    /// The reward `R(s, a, s', o)`.
-    fn reward(
-        &self,
-        s: &Self::State,
-        a: &Self::Action,
-        next_state: &Self::State,
-        o: &Self::Observation,
-    ) -> f64;
+    /// The reward of a step from `s` to `s'` under `a`, with the observation averaged out:
+    /// `R(s, a, s') = E[R(s, a, s', o) | s, a, s']` (POMDPs.jl's `reward(m, s, a, sp)`).
+    ///
+    /// This is the reward a belief is scored with: the base term `E_{s ~ b}[R(s, a)]` of the
+    /// belief reward is estimated by averaging `reward(s, a, s')` over the belief's particles or
+    /// sigma points `s` and their propagated `s'`. It takes no observation on purpose: the
+    /// observation an agent receives is one draw conditioned on the *true* state, so scoring every
+    /// particle with it would not average the reward over the observation that particle would
+    /// produce. A problem whose realised reward depends on `o` (e.g. a reward paid only on
+    /// detection) returns its conditional mean here (e.g. `p_detect * value`) and the realised
+    /// value in [`sampled_reward`](Self::sampled_reward).
+    fn reward(&self, s: &Self::State, a: &Self::Action, next_state: &Self::State) -> f64;
 
-    /// The reward a belief is credited with for one of its particles or sigma points, used for the
-    /// base term `E_{s ~ b}[R(s, a)]` of the belief reward. The default is the sampled reward
-    /// itself; a problem may override it with the exact conditional expectation `E[R | s, a]`
-    /// (e.g. averaging over a detection probability) to reduce the variance of the estimate.
-    fn belief_reward(
+    /// The realised reward `R(s, a, s', o)` of a step that produced the observation `o`: what
+    /// [`step`](Self::step) returns (and so what the simulated agent collects and rollouts add).
+    /// The default is [`reward`](Self::reward), which is right whenever the reward does not depend
+    /// on `o`. A problem whose reward does depend on `o` overrides this method with the realised
+    /// value and keeps `reward` its conditional mean over `o ~ Z(. | s, a, s')`, so that
+    /// `E[sampled_reward(s, a, s', o) | s, a, s'] = reward(s, a, s')`.
+    fn sampled_reward(
         &self,
         s: &Self::State,
         a: &Self::Action,
         next_state: &Self::State,
-        o: &Self::Observation,
+        _o: &Self::Observation,
     ) -> f64 {
-        self.reward(s, a, next_state, o)
+        self.reward(s, a, next_state)
     }
 
     /// The generative model `G(P, s, a) -> (s', o, r)` (the paper's Algorithm 1).
@@ -137,7 +150,7 @@ pub trait Pomdp {
     ) -> Transition<Self::State, Self::Observation> {
         let next_state = self.transition(s, a, rng);
         let observation = self.observation(s, a, &next_state, rng);
-        let reward = self.reward(s, a, &next_state, &observation);
+        let reward = self.sampled_reward(s, a, &next_state, &observation);
         Transition {
             next_state,
             observation,
@@ -261,7 +274,8 @@ pub trait GaussianModel<const N: usize, const M: usize>: Pomdp {
 /// * the observation likelihood is a sum of per-factor terms,
 ///   `ln p(o | s, a, s') = sum_k factor_log_likelihood(k, s_k, a, s'_k, o)`, where a factor the
 ///   observation says nothing about contributes exactly 0;
-/// * the belief reward is a sum of per-factor terms likewise.
+/// * the reward [`Pomdp::reward`] is a sum of per-factor terms likewise
+///   ([`factor_reward`](Self::factor_reward)).
 ///
 /// Under this contract the posterior stays a product over factors, so evidence about one factor
 /// never resamples (and so never impoverishes) the particles of another.
@@ -310,14 +324,14 @@ pub trait FactoredPomdp: Pomdp {
         o: &Self::Observation,
     ) -> f64;
 
-    /// Factor `k`'s term of [`Pomdp::belief_reward`].
-    fn factor_belief_reward(
+    /// Factor `k`'s term of [`Pomdp::reward`]:
+    /// `reward(s, a, s') = sum_k factor_reward(k, s_k, a, s'_k)`.
+    fn factor_reward(
         &self,
         k: usize,
         s_k: &Self::Factor,
         a: &Self::Action,
         next_k: &Self::Factor,
-        o: &Self::Observation,
     ) -> f64;
 
     /// Whether factor `k`'s value marks the state terminal (e.g. it carries the step count).

@@ -21,7 +21,8 @@ pub struct Update<B> {
     /// Finite even after a recovery (very small when the model could not explain `o`).
     pub log_marginal_likelihood: f64,
     /// `E_{s ~ b}[R(s, a)]` estimated from the particles or sigma points propagated in this update,
-    /// with the prior weights, using [`Pomdp::belief_reward`].
+    /// with the prior weights, using [`Pomdp::reward`] (the reward with the observation averaged
+    /// out, never the realised reward of `o`).
     pub expected_reward: f64,
     /// A recovery the filter had to make, if any.
     pub recovery: Option<Recovery>,

@@ -63,7 +63,7 @@ impl Pomdp for Discrete {
     fn observation<R: Rng + ?Sized>(&self, _: &usize, a: &usize, sp: &usize, rng: &mut R) -> usize {
         categorical(&self.z[*a][*sp], rng)
     }
-    fn reward(&self, s: &usize, a: &usize, _: &usize, _: &usize) -> f64 {
+    fn reward(&self, s: &usize, a: &usize, _: &usize) -> f64 {
         self.r[*s][*a]
     }
 }

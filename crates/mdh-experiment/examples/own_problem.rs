@@ -82,7 +82,7 @@ impl Pomdp for DriftingTarget {
         let noise: f64 = rng.sample(StandardNormal);
         (*a == 1).then_some(sp.1 + self.p.measurement_sd * noise)
     }
-    fn reward(&self, _: &(usize, f64), a: &usize, _: &(usize, f64), _: &Option<f64>) -> f64 {
+    fn reward(&self, _: &(usize, f64), a: &usize, _: &(usize, f64)) -> f64 {
         if *a == 0 { 1.0 } else { 0.0 }
     }
 }

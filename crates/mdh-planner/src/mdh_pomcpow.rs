@@ -19,8 +19,8 @@
 //! are the real `ln b_H`.
 //!
 //! **Reward.** Moving into node `m` (at real step `t0 + depth(m)`) is rewarded with the base
-//! reward of the particle (POMCPOW's; [`Pomdp::belief_reward`], the quantity the MM-PF's
-//! expected reward uses) plus `w rho_H(m)`, where `rho_H` is [`HypothesisReward::weighted`] of the
+//! reward of the particle (POMCPOW's; [`Pomdp::reward`], the reward with the observation averaged
+//! out, the quantity the MM-PF's expected reward uses) plus `w rho_H(m)`, where `rho_H` is [`HypothesisReward::weighted`] of the
 //! node's `b_H`, with the decision state of the path: the root's real decision, else the first
 //! node on the path from the root whose own `b_H` passes the [`mdh_core::DecisionRule`]. So
 //! the resolution-time reward is paid only at the first decided node of a path, and only while
@@ -946,7 +946,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             let (m, a) = (&self.models[k], &self.tree.a_action[ai]);
             let sp = m.transition(s, a, rng);
             let o = m.observation(s, a, &sp, rng);
-            let r = m.belief_reward(s, a, &sp, &o);
+            let r = m.reward(s, a, &sp);
             (sp, o, r)
         };
         check_reward(r)?;
@@ -982,7 +982,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                 let (sp2, r2) = {
                     let (m, a) = (&self.models[k2], &self.tree.a_action[ai]);
                     let sp2 = m.transition(&s2, a, rng);
-                    let r2 = m.belief_reward(&s2, a, &sp2, &o);
+                    let r2 = m.reward(&s2, a, &sp2);
                     (sp2, r2)
                 };
                 check_reward(r2)?;

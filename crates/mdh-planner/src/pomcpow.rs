@@ -380,7 +380,7 @@ impl<P: Pomdp + ?Sized> StateEstimate<P> for ConstantValue {
 ///             A::Open(_) => 0.0,
 ///         }
 ///     }
-///     fn reward(&self, s: &(u8, bool), a: &A, _: &(u8, bool), _: &f64) -> f64 {
+///     fn reward(&self, s: &(u8, bool), a: &A, _: &(u8, bool)) -> f64 {
 ///         match a { A::Listen => -1.0, A::Open(i) if *i == s.0 => 10.0, A::Open(_) => -20.0 }
 ///     }
 /// }
@@ -793,7 +793,7 @@ mod tests {
                 TAct::Open(_) => 0.0,
             }
         }
-        fn reward(&self, s: &(u8, bool), a: &TAct, _: &(u8, bool), _: &f64) -> f64 {
+        fn reward(&self, s: &(u8, bool), a: &TAct, _: &(u8, bool)) -> f64 {
             match a {
                 TAct::Listen => -1.0,
                 TAct::Open(i) if *i == s.0 => 10.0,
@@ -938,14 +938,14 @@ mod tests {
         fn observation<R: Rng + ?Sized>(&self, _: &f64, _: &f64, sp: &f64, rng: &mut R) -> f64 {
             sp + rng.random::<f64>()
         }
-        fn reward(&self, _: &f64, a: &f64, _: &f64, _: &f64) -> f64 {
+        fn reward(&self, _: &f64, a: &f64, _: &f64) -> f64 {
             -(a - 0.3).abs()
         }
         fn step<R: Rng + ?Sized>(&self, s: &f64, a: &f64, rng: &mut R) -> Transition<f64, f64> {
             let next_state = self.transition(s, a, rng);
             let observation = self.observation(s, a, &next_state, rng);
             Transition {
-                reward: self.reward(s, a, &next_state, &observation),
+                reward: self.sampled_reward(s, a, &next_state, &observation),
                 next_state,
                 observation,
             }

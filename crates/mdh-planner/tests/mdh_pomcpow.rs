@@ -58,7 +58,7 @@ impl Pomdp for Toy {
             normal(rng)
         }
     }
-    fn reward(&self, _: &u32, a: &usize, _: &u32, _: &f64) -> f64 {
+    fn reward(&self, _: &u32, a: &usize, _: &u32) -> f64 {
         if *a == WAIT { 1.0 } else { 0.0 }
     }
 }
@@ -539,7 +539,7 @@ impl Updater for Known {
         Ok(Update {
             belief: sp,
             log_marginal_likelihood: self.0.observation_log_likelihood(b, a, &sp, o),
-            expected_reward: self.0.reward(b, a, &sp, o),
+            expected_reward: self.0.reward(b, a, &sp),
             recovery: None,
         })
     }

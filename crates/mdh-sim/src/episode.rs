@@ -91,7 +91,8 @@ pub struct Step<'a, W: Pomdp, U: BeliefUpdater> {
     pub next_state: &'a W::State,
     /// The observation received.
     pub observation: &'a W::Observation,
-    /// The base reward with the true states, `R(s, a, s', o)` (undiscounted).
+    /// The realised base reward with the true states, `R(s, a, s', o)` (`Pomdp::sampled_reward`,
+    /// undiscounted).
     pub reward: f64,
     /// The belief the action was planned from.
     pub belief: &'a U::Belief,

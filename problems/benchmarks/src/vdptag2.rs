@@ -417,7 +417,7 @@ impl Pomdp for VdpTag2 {
     }
 
     /// `+tag_reward` on a tag after the move, else `-step_cost`; `-meas_cost` more when looking.
-    fn reward(&self, _: &TagState, a: &TagAction, sp: &TagState, _: &TagObservation) -> f64 {
+    fn reward(&self, _: &TagState, a: &TagAction, sp: &TagState) -> f64 {
         let base = if self.tagged(sp) {
             self.params.tag_reward
         } else {
@@ -614,13 +614,13 @@ mod tests {
             agent: Vector2::new(0.0, 0.0),
             target: Vector2::new(0.05, 0.0),
         };
-        assert_eq!(p.reward(&s, &a, &tag, &TagObservation::zeros()), 100.0);
+        assert_eq!(p.reward(&s, &a, &tag), 100.0);
         assert!(p.is_terminal(&tag));
         let look = TagAction {
             look: true,
             angle: 0.0,
         };
-        assert_eq!(p.reward(&s, &look, &s, &TagObservation::zeros()), -6.0);
+        assert_eq!(p.reward(&s, &look, &s), -6.0);
     }
 
     #[test]

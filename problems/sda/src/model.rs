@@ -519,7 +519,7 @@ impl Pomdp for Sda {
         o
     }
 
-    fn reward(&self, s: &SdaState, a: &SdaAction, _: &SdaState, _: &SdaObservation) -> f64 {
+    fn reward(&self, s: &SdaState, a: &SdaAction, _: &SdaState) -> f64 {
         if self.changes_plan(s.t, a) { -1.0 } else { 0.0 }
     }
 }

@@ -144,7 +144,7 @@ impl Pomdp for ToyModel {
     fn observation<R: Rng + ?Sized>(&self, _: &usize, a: &usize, _: &usize, rng: &mut R) -> bool {
         rng.random::<f64>() < self.p_one[*a]
     }
-    fn reward(&self, s: &usize, a: &usize, _: &usize, _: &bool) -> f64 {
+    fn reward(&self, s: &usize, a: &usize, _: &usize) -> f64 {
         if self.is_terminal(s) {
             0.0
         } else {
@@ -194,7 +194,7 @@ impl Updater for ToyUpdater {
         Ok(Update {
             belief: sp,
             log_marginal_likelihood: self.model.observation_log_likelihood(b, a, &sp, o),
-            expected_reward: self.model.reward(b, a, &sp, o),
+            expected_reward: self.model.reward(b, a, &sp),
             recovery: None,
         })
     }

@@ -197,7 +197,8 @@ pub fn active_beam(p: &Vector2<f64>) -> usize {
 /// * Observation: with `d = |p'_a|`, `detected ~ Bernoulli(p_detect[a])`, the active beam of `p'_a`
 ///   reads `N(d, accurate^2)` if detected else `N(d, coarse^2)`; the other 7 read `N(d, coarse^2)`.
 /// * Reward `detected * |p_a|` (range of the selected object before the move), 0 from a terminal
-///   state. [`Pomdp::belief_reward`] is the exact conditional mean `p_detect[a] * |p_a|`.
+///   state: that is [`Pomdp::sampled_reward`]; [`Pomdp::reward`], which beliefs are scored with,
+///   is its exact conditional mean over detection, `p_detect[a] * |p_a|`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VdpTrack {
     params: VdpTrackParams,
@@ -450,16 +451,19 @@ impl Pomdp for VdpTrack {
         VdpObservation { ranges, detected }
     }
 
-    fn reward(&self, s: &VdpState, a: &usize, _next: &VdpState, o: &VdpObservation) -> f64 {
+    /// The exact conditional mean over detection, [`VdpTrack::expected_reward`]
+    /// `p_detect[a] * |p_a|`.
+    fn reward(&self, s: &VdpState, a: &usize, _next: &VdpState) -> f64 {
+        self.expected_reward(s, *a)
+    }
+
+    /// The realised reward `detected * |p_a|` (0 from a terminal state).
+    fn sampled_reward(&self, s: &VdpState, a: &usize, _next: &VdpState, o: &VdpObservation) -> f64 {
         if o.detected && !self.is_terminal(s) {
             s.pos[*a].norm()
         } else {
             0.0
         }
-    }
-
-    fn belief_reward(&self, s: &VdpState, a: &usize, _next: &VdpState, _o: &VdpObservation) -> f64 {
-        self.expected_reward(s, *a)
     }
 }
 
@@ -553,14 +557,7 @@ impl FactoredPomdp for VdpTrack {
         }
     }
 
-    fn factor_belief_reward(
-        &self,
-        k: usize,
-        s_k: &VdpObject,
-        a: &usize,
-        _next_k: &VdpObject,
-        _o: &VdpObservation,
-    ) -> f64 {
+    fn factor_reward(&self, k: usize, s_k: &VdpObject, a: &usize, _next_k: &VdpObject) -> f64 {
         if *a == k && s_k.t < self.params.horizon {
             self.params.p_detect[k] * s_k.pos.norm()
         } else {

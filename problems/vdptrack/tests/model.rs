@@ -339,17 +339,21 @@ fn reward_is_detected_times_range_before_the_move() {
         detected: false,
         ..det
     };
-    assert_eq!(m.reward(&s, &0, &sp, &det), 5.0);
-    assert_eq!(m.reward(&s, &0, &sp, &miss), 0.0);
-    assert_eq!(m.reward(&s, &2, &sp, &det), 2.0);
-    assert!((m.belief_reward(&s, &0, &sp, &miss) - 0.95 * 5.0).abs() < 1e-15);
-    assert!((m.belief_reward(&s, &2, &sp, &det) - 0.65 * 2.0).abs() < 1e-15);
+    assert_eq!(m.sampled_reward(&s, &0, &sp, &det), 5.0);
+    assert_eq!(m.sampled_reward(&s, &0, &sp, &miss), 0.0);
+    assert_eq!(m.sampled_reward(&s, &2, &sp, &det), 2.0);
+    // The reward beliefs are scored with is the mean over detection, exactly `expected_reward`.
+    assert!((m.reward(&s, &0, &sp) - 0.95 * 5.0).abs() < 1e-15);
+    assert!((m.reward(&s, &2, &sp) - 0.65 * 2.0).abs() < 1e-15);
+    for a in 0..OBJECTS {
+        assert_eq!(m.reward(&s, &a, &sp), m.expected_reward(&s, a));
+    }
     // Terminal states earn nothing.
     let end = VdpState { t: 75, ..s };
     assert!(m.is_terminal(&end) && !m.is_terminal(&s));
-    assert_eq!(m.reward(&end, &0, &sp, &det), 0.0);
-    assert_eq!(m.belief_reward(&end, &0, &sp, &det), 0.0);
-    // The sampled reward's mean is the belief reward.
+    assert_eq!(m.sampled_reward(&end, &0, &sp, &det), 0.0);
+    assert_eq!(m.reward(&end, &0, &sp), 0.0);
+    // The sampled reward's mean is the reward beliefs are scored with.
     let mut rng = rng_from_seed(3);
     let n = 20_000;
     let mean = (0..n).map(|_| m.step(&s, &1, &mut rng).reward).sum::<f64>() / n as f64;
@@ -572,7 +576,7 @@ fn the_factored_view_is_the_joint_model_object_by_object() {
             let mut r = rng_from_seed(seed);
             let one_by_one = batch.map(|b| m.factor_transition(1, &b, &a, &mut r));
             assert_eq!(together, one_by_one, "rule {rule:?}");
-            // Likelihood and belief reward: the selected object's term is the joint value, the
+            // Likelihood and reward: the selected object's term is the joint value, the
             // others are exactly 0.
             let sp = m.transition(&s, &a, &mut rng);
             let o = m.observation(&s, &a, &sp, &mut rng);
@@ -580,12 +584,12 @@ fn the_factored_view_is_the_joint_model_object_by_object() {
                 .map(|k| m.factor_log_likelihood(k, &part(k, &s), &a, &part(k, &sp), &o))
                 .collect();
             let rewards: Vec<f64> = (0..OBJECTS)
-                .map(|k| m.factor_belief_reward(k, &part(k, &s), &a, &part(k, &sp), &o))
+                .map(|k| m.factor_reward(k, &part(k, &s), &a, &part(k, &sp)))
                 .collect();
             for k in 0..OBJECTS {
                 if k == a {
                     assert_eq!(terms[k], m.observation_log_likelihood(&s, &a, &sp, &o));
-                    assert_eq!(rewards[k], m.belief_reward(&s, &a, &sp, &o));
+                    assert_eq!(rewards[k], m.reward(&s, &a, &sp));
                 } else {
                     assert_eq!((terms[k], rewards[k]), (0.0, 0.0));
                 }

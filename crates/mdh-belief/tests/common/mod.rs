@@ -123,7 +123,7 @@ impl Pomdp for Linear {
     ) -> f64 {
         sp[0] + self.r.sqrt() * rng.sample::<f64, _>(StandardNormal)
     }
-    fn reward(&self, _: &Self::State, _: &(), sp: &Self::State, _: &f64) -> f64 {
+    fn reward(&self, _: &Self::State, _: &(), sp: &Self::State) -> f64 {
         -sp[0] * sp[0]
     }
 }
@@ -272,7 +272,7 @@ impl Pomdp for RangeBearing {
         }
         z
     }
-    fn reward(&self, _: &Target, _: &(), sp: &Target, _: &Self::Observation) -> f64 {
+    fn reward(&self, _: &Target, _: &(), sp: &Target) -> f64 {
         sp.t as f64
     }
 }
