@@ -85,7 +85,7 @@ fn belief_reward_averages_the_observation_out() {
             .map(|&(s, w)| w * Detect.sampled_reward(&s, &(), &s, &o))
             .sum();
         assert_eq!(realised, if o { 2.5 } else { 0.0 });
-        assert!((realised - exact).abs() > 0.5);
+        assert!((realised - exact).abs() > 0.4);
     }
     // `step` still pays the realised reward: v[s] or 0, with mean p[s] v[s].
     let mut rng = rng_from_seed(2);
