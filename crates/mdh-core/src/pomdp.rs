@@ -128,6 +128,20 @@ pub trait Pomdp {
         self.reward(s, a, next_state, o)
     }
 
+    /// The exact discounted return of taking action `a` at every step from `s` for at most
+    /// `depth` steps, stopping at a terminal state, when it is the same for every random draw and
+    /// known in closed form (e.g. a "keep the plan" action whose reward is always 0). A rollout
+    /// with [`crate::FixedPolicy`]`(a)` returns it instead of simulating, so it must equal, bit
+    /// for bit, what the simulated rollout would return. `None` (the default): simulate.
+    fn fixed_action_return(
+        &self,
+        _s: &Self::State,
+        _a: &Self::Action,
+        _depth: usize,
+    ) -> Option<f64> {
+        None
+    }
+
     /// The generative model `G(P, s, a) -> (s', o, r)` (the paper's Algorithm 1).
     fn step<R: Rng + ?Sized>(
         &self,

@@ -11,6 +11,13 @@ use rand::Rng;
 pub trait RolloutPolicy<P: Pomdp + ?Sized> {
     /// The action to take in state `s`.
     fn action<R: Rng + ?Sized>(&mut self, pomdp: &P, s: &P::State, rng: &mut R) -> P::Action;
+
+    /// The exact value [`rollout`] would compute for this policy from `s` over at most `depth`
+    /// steps, when it is known in closed form for every random draw; [`rollout`] then returns it
+    /// without simulating (and draws no random numbers). `None` (the default) means "simulate".
+    fn closed_form_value(&self, _pomdp: &P, _s: &P::State, _depth: usize) -> Option<f64> {
+        None
+    }
 }
 
 /// Uniformly random actions ([`Pomdp::sample_action`]).
@@ -31,9 +38,17 @@ impl<P: Pomdp<Action = A> + ?Sized, A: Clone> RolloutPolicy<P> for FixedPolicy<A
     fn action<R: Rng + ?Sized>(&mut self, _: &P, _: &P::State, _: &mut R) -> A {
         self.0.clone()
     }
+
+    /// The problem's closed form for this action, if it declares one
+    /// ([`Pomdp::fixed_action_return`]).
+    fn closed_form_value(&self, pomdp: &P, s: &P::State, depth: usize) -> Option<f64> {
+        pomdp.fixed_action_return(s, &self.0, depth)
+    }
 }
 
-/// Discounted return of `policy` from state `s` over at most `depth` steps of `pomdp`.
+/// Discounted return of `policy` from state `s` over at most `depth` steps of `pomdp` (stopping at
+/// a terminal state). When the policy declares the value in closed form
+/// ([`RolloutPolicy::closed_form_value`]) that value is returned and nothing is simulated.
 pub fn rollout<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>, R: Rng + ?Sized>(
     pomdp: &P,
     policy: &mut Pol,
@@ -41,6 +56,9 @@ pub fn rollout<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>, R: Rng + ?Sized>(
     depth: usize,
     rng: &mut R,
 ) -> f64 {
+    if let Some(v) = policy.closed_form_value(pomdp, s, depth) {
+        return v;
+    }
     let gamma = pomdp.discount();
     let mut s = s.clone();
     let (mut value, mut discount) = (0.0, 1.0);
@@ -59,7 +77,8 @@ pub fn rollout<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>, R: Rng + ?Sized>(
 
 /// Leaf value of a joint belief: draw `s_H ~ b_H`, `s ~ b_x[s_H]`, and roll out hypothesis
 /// `s_H`'s POMDP with the policy. Only the base reward is estimated (the hypothesis reward is left
-/// to the tree).
+/// to the tree). The draws of `s_H` and `s` are made even when the policy's value is known in
+/// closed form (it may depend on them); only the simulation is skipped.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateRollout<Pol>(pub Pol);
 

@@ -522,6 +522,26 @@ impl Pomdp for Sda {
     fn reward(&self, s: &SdaState, a: &SdaAction, _: &SdaState, _: &SdaObservation) -> f64 {
         if self.changes_plan(s.t, a) { -1.0 } else { 0.0 }
     }
+
+    /// The reward depends on the step and the action only, so a fixed-action rollout's return is
+    /// known without propagating the orbit: the same sum, in the same order, as the simulated
+    /// rollout (bit-identical). For `Nominal` it is exactly 0.
+    fn fixed_action_return(&self, s: &SdaState, a: &SdaAction, depth: usize) -> Option<f64> {
+        if *a == SdaAction::Nominal {
+            return Some(0.0);
+        }
+        let gamma = self.discount();
+        let (mut value, mut discount) = (0.0, 1.0);
+        for t in (s.t..).take(depth) {
+            if t >= self.params.horizon_steps {
+                break;
+            }
+            let r = if self.changes_plan(t, a) { -1.0 } else { 0.0 };
+            value += discount * r;
+            discount *= gamma;
+        }
+        Some(value)
+    }
 }
 
 impl ObservationModel for Sda {

@@ -323,3 +323,44 @@ fn given_sites_are_used_as_is_and_validated() {
     p.sites = vec![];
     assert_eq!(field_of(p.validate().unwrap_err()), "sites");
 }
+
+/// The same fixed action as `FixedPolicy`, without its closed form: `rollout` simulates it.
+struct Simulated(SdaAction);
+
+impl mdh_core::RolloutPolicy<Sda> for Simulated {
+    fn action<R: rand::Rng + ?Sized>(&mut self, _: &Sda, _: &SdaState, _: &mut R) -> SdaAction {
+        self.0
+    }
+}
+
+#[test]
+fn closed_form_fixed_rollout_equals_the_simulated_rollout() {
+    use mdh_core::{FixedPolicy, RolloutPolicy, rollout};
+    let sda = Sda::new(SdaParams::default(), 0.55).unwrap();
+    let mut rng = rng_from_seed(11);
+    let s0 = sda.initial_state(&mut rng);
+    for a in sda.actions().as_slice().unwrap().to_vec() {
+        for t in [0, 1, 5, 13, 20, 26, 50, 55, 59, 60] {
+            for depth in [0, 1, 3, 10] {
+                let s = SdaState { x: s0.x, t };
+                let closed = FixedPolicy(a).closed_form_value(&sda, &s, depth);
+                assert!(closed.is_some());
+                let simulated = rollout(&sda, &mut Simulated(a), &s, depth, &mut rng);
+                assert_eq!(
+                    closed.unwrap().to_bits(),
+                    simulated.to_bits(),
+                    "{a:?} t={t} depth={depth}"
+                );
+                // the rollout through `FixedPolicy` returns the closed form and draws nothing
+                let before = rng.clone();
+                let fixed = rollout(&sda, &mut FixedPolicy(a), &s, depth, &mut rng);
+                assert_eq!(fixed.to_bits(), simulated.to_bits());
+                assert_eq!(rng, before);
+                if a == SdaAction::Nominal {
+                    // keeping the nominal plan never changes it: exactly 0
+                    assert_eq!(simulated.to_bits(), 0.0f64.to_bits());
+                }
+            }
+        }
+    }
+}
