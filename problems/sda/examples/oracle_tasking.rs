@@ -4,7 +4,8 @@
 //! Prints the decision-in-time and correct-decision rates and the plan changes.
 //!
 //! `cargo run --release -p sda --example oracle_tasking -- [runs_per_hypothesis]`
-//! (env `SDA_B=0.022,0.55,5.5` overrides the hypothesis ballistic coefficients).
+//! (env `SDA_B=0.022,0.55,5.5` overrides the hypothesis ballistic coefficients,
+//! `SDA_NOMINAL_PLAN=greedy_max_min` the nominal-plan rule).
 
 use mdh_belief::{UkfConfig, gm_ukf};
 use mdh_core::{
@@ -26,6 +27,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .transpose()?
         .unwrap_or(30);
     let mut params = SdaParams::default();
+    // `SDA_NOMINAL_PLAN=greedy_max_min`: the informative-nominal variant's plan rule
+    if let Ok(v) = std::env::var("SDA_NOMINAL_PLAN") {
+        params.nominal_plan = match v.as_str() {
+            "greedy_max_min" => sda::NominalPlanRule::GreedyMaxMin,
+            "table1" => sda::NominalPlanRule::table1(params.objects.len()),
+            other => {
+                return Err(format!("SDA_NOMINAL_PLAN={other}: greedy_max_min or table1").into());
+            }
+        };
+    }
     if let Ok(v) = std::env::var("SDA_B") {
         params.hypothesis_ballistic_coefficients = v
             .split(',')

@@ -25,6 +25,18 @@ mod sda_report {
             .unwrap_or_else(|| "docs/experiments/figures".into());
         let mut params = SdaParams::default();
         // optional overrides for the sensitivity analysis in docs/experiments/sda.md
+        // `SDA_NOMINAL_PLAN=greedy_max_min`: the informative-nominal variant's plan rule
+        if let Ok(v) = std::env::var("SDA_NOMINAL_PLAN") {
+            params.nominal_plan = match v.as_str() {
+                "greedy_max_min" => sda::NominalPlanRule::GreedyMaxMin,
+                "table1" => sda::NominalPlanRule::table1(params.objects.len()),
+                other => {
+                    return Err(
+                        format!("SDA_NOMINAL_PLAN={other}: greedy_max_min or table1").into(),
+                    );
+                }
+            };
+        }
         if let Ok(v) = std::env::var("SDA_B") {
             params.hypothesis_ballistic_coefficients = v
                 .split(',')

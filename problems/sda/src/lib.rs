@@ -8,7 +8,8 @@
 //!
 //! * [`physics`]: two-body + J2 + exponential drag dynamics (fixed-step RK4), Earth rotation and
 //!   topocentric radar geometry;
-//! * [`SdaParams`]: every number of the scenario (serde behind the `serde` feature);
+//! * [`SdaParams`]: every number of the scenario (serde behind the `serde` feature), including the
+//!   rule that makes the nominal plan ([`NominalPlanRule`]);
 //! * [`Sda`]: the POMDP for one hypothesis: state = OOI ECI state + step, actions = keep the
 //!   nominal plan or re-task one sensor to the OOI, observation = the OOI's (range, az, el) from
 //!   every sensor tasked to it that sees it, base reward -1 per plan change. It implements
@@ -23,5 +24,5 @@ mod params;
 pub mod physics;
 
 pub use model::{OOI, RadarMeasurement, Sda, SdaAction, SdaObservation, SdaState};
-pub use params::{MAX_SENSORS, ObjectParams, SdaParams, SiteParams};
+pub use params::{MAX_SENSORS, NominalPlanRule, ObjectParams, SdaParams, SiteParams};
 pub use physics::{ForceModel, OrbitState};

@@ -1,7 +1,7 @@
 //! The SDA POMDP: the OOI's orbit under one drag hypothesis, the nominal tasking plan, re-tasking
 //! actions, radar observations, and its Gaussian (UKF) view.
 
-use crate::params::{MAX_SENSORS, SdaParams, SiteParams};
+use crate::params::{MAX_SENSORS, NominalPlanRule, SdaParams, SiteParams};
 use crate::physics::{
     ForceModel, GroundSite, OrbitState, Topocentric, argument_of_latitude, circular_state,
     eci_to_ecef, propagate, rk4_step, wrap_pi, wrap_two_pi,
@@ -187,6 +187,64 @@ fn initial_mean(params: &SdaParams) -> OrbitState {
     )
 }
 
+/// Greedy max-min: each sensor in index order takes the visible object with the fewest planned
+/// observations so far (ties by index).
+fn greedy_max_min_plan(
+    visible: &[Vec<bool>],
+    sensors: usize,
+    n_obj: usize,
+    horizon: usize,
+) -> Vec<Vec<Option<usize>>> {
+    let mut counts = vec![0usize; n_obj];
+    let mut plan = Vec::with_capacity(horizon);
+    for t in 0..horizon {
+        let mut step = vec![None; sensors];
+        for (j, slot) in step.iter_mut().enumerate() {
+            let best = (0..n_obj)
+                .filter(|&o| visible[t + 1][j * n_obj + o])
+                .min_by_key(|&o| (counts[o], o));
+            if let Some(o) = best {
+                counts[o] += 1;
+                *slot = Some(o);
+            }
+        }
+        plan.push(step);
+    }
+    plan
+}
+
+/// Revisit-driven custody: object `o` is due at `last[o] + revisit[o]`; each sensor in index order
+/// takes the visible object that is due at the measurement time `(t + 1) step_s` and fell due
+/// first (ties by index), and that observation becomes its last; a sensor with no due object
+/// visible stays idle.
+fn revisit_plan(
+    visible: &[Vec<bool>],
+    sensors: usize,
+    horizon: usize,
+    step_s: f64,
+    revisit: &[f64],
+    last_observed: &[f64],
+) -> Vec<Vec<Option<usize>>> {
+    let n_obj = revisit.len();
+    let mut last = last_observed.to_vec();
+    let mut plan = Vec::with_capacity(horizon);
+    for t in 0..horizon {
+        let time = (t + 1) as f64 * step_s;
+        let mut step = vec![None; sensors];
+        for (j, slot) in step.iter_mut().enumerate() {
+            let best = (0..n_obj)
+                .filter(|&o| visible[t + 1][j * n_obj + o] && last[o] + revisit[o] <= time)
+                .min_by(|&a, &b| (last[a] + revisit[a]).total_cmp(&(last[b] + revisit[b])));
+            if let Some(o) = best {
+                last[o] = time;
+                *slot = Some(o);
+            }
+        }
+        plan.push(step);
+    }
+    plan
+}
+
 impl Scenario {
     fn build(params: &SdaParams) -> Result<Self, Error> {
         params.validate()?;
@@ -252,23 +310,22 @@ impl Scenario {
             }
             visible.push(row);
         }
-        // greedy max-min: each sensor takes the visible object with the fewest planned observations
-        // so far (ties by index)
-        let mut counts = vec![0usize; n_obj];
-        let mut plan = Vec::with_capacity(horizon);
-        for t in 0..horizon {
-            let mut step = vec![None; sites.len()];
-            for (j, slot) in step.iter_mut().enumerate() {
-                let best = (0..n_obj)
-                    .filter(|&o| visible[t + 1][j * n_obj + o])
-                    .min_by_key(|&o| (counts[o], o));
-                if let Some(o) = best {
-                    counts[o] += 1;
-                    *slot = Some(o);
-                }
+        let plan = match &params.nominal_plan {
+            NominalPlanRule::GreedyMaxMin => {
+                greedy_max_min_plan(&visible, sites.len(), n_obj, horizon)
             }
-            plan.push(step);
-        }
+            NominalPlanRule::Revisit {
+                revisit_interval_s,
+                last_observed_s,
+            } => revisit_plan(
+                &visible,
+                sites.len(),
+                horizon,
+                params.step_s,
+                revisit_interval_s,
+                last_observed_s,
+            ),
+        };
         Ok(Self {
             sites,
             positions,

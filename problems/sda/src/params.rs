@@ -51,6 +51,92 @@ pub enum SiteParams {
     },
 }
 
+/// How the operator's nominal tasking plan is made. The plan is computed once, from the nominal
+/// orbits (every object from its catalogue state with its catalogued ballistic coefficient), and
+/// fixes at every step `t` the object each sensor observes at the end of the step (time
+/// `(t + 1) step_s`).
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(
+    feature = "serde",
+    serde(deny_unknown_fields, rename_all = "snake_case")
+)]
+pub enum NominalPlanRule {
+    /// Each sensor in index order takes the visible object with the fewest planned observations so
+    /// far, ties by index (greedy max-min: every object, the OOI included, gets a fair share of
+    /// the looks; issue 6's first rule, `configs/sda-informative-nominal.json`). JSON:
+    /// `"greedy_max_min"`.
+    GreedyMaxMin,
+    /// Catalogue custody by revisit intervals: object `o` is due once `revisit_interval_s[o]`
+    /// seconds have passed since its last observation (`last_observed_s[o]` before the first
+    /// planned one, then the last planned one); each sensor in index order takes the visible due
+    /// object that fell due first, ties by index, and stays idle when no visible object is due.
+    /// JSON: `{"revisit": {"revisit_interval_s": [..], "last_observed_s": [..]}}`, one entry per
+    /// object of `objects`.
+    Revisit {
+        /// Revisit interval of each object, seconds (finite, `> 0`).
+        revisit_interval_s: Vec<f64>,
+        /// Time of each object's last catalogue observation relative to the epoch, seconds
+        /// (finite, `<= 0`: before or at the epoch).
+        last_observed_s: Vec<f64>,
+    },
+}
+
+impl NominalPlanRule {
+    /// Table 1's rule (`SdaParams::default()`): revisits every 240 s for the four other objects,
+    /// last observed at the epoch; the OOI, whose catalogue track at the epoch flagged the anomaly,
+    /// has a one-orbit revisit interval (5,400 s), so the plan does not look at it again within
+    /// the hour.
+    pub fn table1(objects: usize) -> Self {
+        let mut revisit_interval_s = vec![240.0; objects];
+        if let Some(ooi) = revisit_interval_s.first_mut() {
+            *ooi = 5400.0;
+        }
+        Self::Revisit {
+            revisit_interval_s,
+            last_observed_s: vec![0.0; objects],
+        }
+    }
+
+    /// Checks the rule against the number of objects; the error names the field
+    /// (`nominal_plan.revisit.revisit_interval_s[2]`, ...).
+    pub fn validate(&self, objects: usize) -> Result<(), Error> {
+        match self {
+            Self::GreedyMaxMin => Ok(()),
+            Self::Revisit {
+                revisit_interval_s,
+                last_observed_s,
+            } => {
+                for (name, v) in [
+                    ("revisit_interval_s", revisit_interval_s),
+                    ("last_observed_s", last_observed_s),
+                ] {
+                    if v.len() != objects {
+                        return Err(Error::invalid(
+                            format!("nominal_plan.revisit.{name}"),
+                            v.len(),
+                            format!("needs one entry per object ({objects})"),
+                        ));
+                    }
+                }
+                for (o, &r) in revisit_interval_s.iter().enumerate() {
+                    positive(&format!("nominal_plan.revisit.revisit_interval_s[{o}]"), r)?;
+                }
+                for (o, &l) in last_observed_s.iter().enumerate() {
+                    if !(l.is_finite() && l <= 0.0) {
+                        return Err(Error::invalid(
+                            format!("nominal_plan.revisit.last_observed_s[{o}]"),
+                            l,
+                            "must be finite and <= 0 (at or before the epoch)",
+                        ));
+                    }
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 /// Every number of the SDA scenario. [`Default`] is the paper's scenario as specified in issue 6;
 /// see `docs/experiments/sda.md` for the reasons behind each choice.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,6 +175,8 @@ pub struct SdaParams {
     pub decision_deadline_s: f64,
     /// Perturbations included in the dynamics.
     pub forces: ForceModel,
+    /// The rule that makes the nominal tasking plan.
+    pub nominal_plan: NominalPlanRule,
 }
 
 fn object(name: &str, alt: f64, inc: f64, raan: f64, u: f64) -> ObjectParams {
@@ -128,10 +216,11 @@ impl Default for SdaParams {
             process_noise_psd: 1e-10,
             initial_position_sigma_m: 50.0,
             initial_velocity_sigma_mps: 0.05,
-            hypothesis_ballistic_coefficients: vec![0.022, 0.55, 5.5],
+            hypothesis_ballistic_coefficients: vec![0.022, 1.1, 5.5],
             decision_probability: 0.8,
             decision_deadline_s: 1600.0,
             forces: ForceModel::default(),
+            nominal_plan: NominalPlanRule::table1(5),
         }
     }
 }
@@ -298,6 +387,7 @@ impl SdaParams {
             ));
         }
         non_negative("decision_deadline_s", self.decision_deadline_s)?;
+        self.nominal_plan.validate(self.objects.len())?;
         Ok(())
     }
 

@@ -79,9 +79,8 @@ fn ukf_is_nees_consistent_on_the_true_hypothesis() {
 }
 
 /// Runs the GM-UKF with a tasking policy until the deadline; returns P(true hypothesis) at tau.
-fn identify(truth_h: usize, run: u64, focused_tasking: bool) -> f64 {
-    let params = SdaParams::default();
-    let hyps = Sda::hypotheses(&params).unwrap();
+fn identify(params: &SdaParams, truth_h: usize, run: u64, focused_tasking: bool) -> f64 {
+    let hyps = Sda::hypotheses(params).unwrap();
     let tau = params.deadline_step();
     let rule = DecisionRule::new(1.0 - params.decision_probability, tau).unwrap();
     let reward = HypothesisReward::new(HypothesisRewardKind::None, 0.0, rule).unwrap();
@@ -118,20 +117,34 @@ fn identify(truth_h: usize, run: u64, focused_tasking: bool) -> f64 {
 #[test]
 fn gm_ukf_identifies_the_hypothesis_better_with_focused_tasking() {
     let runs = 8;
+    let table1 = SdaParams::default();
+    // the informative-nominal variant (configs/sda-informative-nominal.json)
+    let informative = SdaParams {
+        nominal_plan: sda::NominalPlanRule::GreedyMaxMin,
+        hypothesis_ballistic_coefficients: vec![0.022, 0.55, 5.5],
+        ..SdaParams::default()
+    };
     let mut mean_focused = [0.0; 3];
     let mut mean_nominal = [0.0; 3];
+    let mut mean_informative = [0.0; 3];
     for h in 0..3 {
         for run in 0..runs {
-            mean_focused[h] += identify(h, run, true) / runs as f64;
-            mean_nominal[h] += identify(h, run, false) / runs as f64;
+            mean_focused[h] += identify(&table1, h, run, true) / runs as f64;
+            mean_nominal[h] += identify(&table1, h, run, false) / runs as f64;
+            mean_informative[h] += identify(&informative, h, run, false) / runs as f64;
         }
     }
-    eprintln!("P(true) at tau, focused {mean_focused:.3?}, nominal {mean_nominal:.3?}");
-    // the large panel is unmistakable either way
-    assert!(mean_focused[2] > 0.99 && mean_nominal[2] > 0.95);
-    // focused tasking identifies the closest pair (no panel / small panel) better than the plan
+    eprintln!(
+        "P(true) at tau, focused {mean_focused:.3?}, nominal {mean_nominal:.3?}, informative nominal plan {mean_informative:.3?}"
+    );
+    // Table 1's nominal plan does not look at the OOI before tau: b_H stays at the prior
+    for h in 0..3 {
+        assert!((mean_nominal[h] - 1.0 / 3.0).abs() < 1e-9, "H{h}");
+    }
+    // the large panel is unmistakable once the OOI is looked at
+    assert!(mean_focused[2] > 0.99 && mean_informative[2] > 0.95);
+    // focused tasking identifies the closest pair (no panel / small panel)
     for h in 0..2 {
-        assert!(mean_focused[h] > mean_nominal[h], "H{h}");
         assert!(mean_focused[h] > 0.6, "H{h}: {}", mean_focused[h]);
     }
 }

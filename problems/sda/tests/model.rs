@@ -4,7 +4,9 @@
 
 use mdh_core::{Error, GaussianModel, ObservationModel, Pomdp, rng_from_seed};
 use sda::physics::{semi_major_axis, wrap_pi};
-use sda::{OOI, RadarMeasurement, Sda, SdaAction, SdaObservation, SdaParams, SdaState};
+use sda::{
+    NominalPlanRule, OOI, RadarMeasurement, Sda, SdaAction, SdaObservation, SdaParams, SdaState,
+};
 
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
@@ -89,9 +91,15 @@ fn catalogue_objects_are_visible_and_compete_with_the_ooi() {
     assert!(competitors >= 2);
 }
 
+fn informative_nominal() -> SdaParams {
+    let mut p = SdaParams::default();
+    p.nominal_plan = NominalPlanRule::GreedyMaxMin;
+    p
+}
+
 #[test]
 fn nominal_plan_is_greedy_max_min_over_visible_objects() {
-    let p = SdaParams::default();
+    let p = informative_nominal();
     let sda = Sda::new(p.clone(), 0.022).unwrap();
     let plan = sda.nominal_plan();
     assert_eq!(plan.len(), p.horizon_steps);
@@ -123,8 +131,110 @@ fn nominal_plan_is_greedy_max_min_over_visible_objects() {
 }
 
 #[test]
+fn nominal_plan_keeps_revisit_custody_and_leaves_the_ooi_alone_before_tau() {
+    let p = SdaParams::default();
+    let NominalPlanRule::Revisit {
+        revisit_interval_s,
+        last_observed_s,
+    } = p.nominal_plan.clone()
+    else {
+        panic!("Table 1's plan is revisit-driven");
+    };
+    let sda = Sda::new(p.clone(), 0.022).unwrap();
+    let plan = sda.nominal_plan();
+    assert_eq!(plan.len(), p.horizon_steps);
+    // re-derive the rule: due objects only, the earliest due first, ties by index
+    let mut last = last_observed_s.clone();
+    let mut counts = vec![0usize; p.objects.len()];
+    for (t, step) in plan.iter().enumerate() {
+        let time = (t + 1) as f64 * p.step_s;
+        for (j, slot) in step.iter().enumerate() {
+            let due: Vec<usize> = (0..p.objects.len())
+                .filter(|&o| {
+                    sda.nominally_visible(t + 1, j, o) && last[o] + revisit_interval_s[o] <= time
+                })
+                .collect();
+            let expected = due.iter().copied().min_by(|&a, &b| {
+                (last[a] + revisit_interval_s[a]).total_cmp(&(last[b] + revisit_interval_s[b]))
+            });
+            assert_eq!(*slot, expected, "step {t} sensor {j}");
+            if let Some(o) = *slot {
+                // a planned look is never closer than the revisit interval to the previous one
+                assert!(time - last[o] >= revisit_interval_s[o]);
+                last[o] = time;
+                counts[o] += 1;
+            }
+        }
+    }
+    // custody of the catalogue: every other object is observed in each of its passes (at least
+    // once per site that sees it), and the OOI not at all before tau
+    for o in 1..p.objects.len() {
+        for j in 0..3 {
+            for (a, b) in sda.visibility_windows(o, j) {
+                assert!(
+                    (a..=b).any(|k| k >= 1 && plan[k - 1][j] == Some(o)),
+                    "object {o} unobserved in its pass {a}-{b} over sensor {j}"
+                );
+            }
+        }
+    }
+    let ooi_before_tau = (0..p.deadline_step())
+        .filter(|&t| plan[t].contains(&Some(OOI)))
+        .count();
+    assert_eq!(ooi_before_tau, 0, "{counts:?}");
+}
+
+#[test]
+fn nominal_plan_rule_is_validated_naming_the_field() {
+    let mut p = SdaParams::default();
+    p.nominal_plan = NominalPlanRule::Revisit {
+        revisit_interval_s: vec![600.0; 4],
+        last_observed_s: vec![0.0; 5],
+    };
+    assert_eq!(
+        field_of(p.validate().unwrap_err()),
+        "nominal_plan.revisit.revisit_interval_s"
+    );
+    p.nominal_plan = NominalPlanRule::Revisit {
+        revisit_interval_s: vec![600.0, 600.0, 0.0, 600.0, 600.0],
+        last_observed_s: vec![0.0; 5],
+    };
+    assert_eq!(
+        field_of(p.validate().unwrap_err()),
+        "nominal_plan.revisit.revisit_interval_s[2]"
+    );
+    p.nominal_plan = NominalPlanRule::Revisit {
+        revisit_interval_s: vec![600.0; 5],
+        last_observed_s: vec![0.0, 0.0, 0.0, f64::NAN, 0.0],
+    };
+    assert_eq!(
+        field_of(p.validate().unwrap_err()),
+        "nominal_plan.revisit.last_observed_s[3]"
+    );
+    p.nominal_plan = NominalPlanRule::Revisit {
+        revisit_interval_s: vec![600.0; 5],
+        last_observed_s: vec![0.0, 10.0, 0.0, 0.0, 0.0],
+    };
+    assert_eq!(
+        field_of(p.validate().unwrap_err()),
+        "nominal_plan.revisit.last_observed_s[1]"
+    );
+    // and Sda::new refuses the same
+    assert_eq!(
+        field_of(Sda::new(p, 0.022).unwrap_err()),
+        "nominal_plan.revisit.last_observed_s[1]"
+    );
+}
+
+#[test]
 fn plan_changes_and_base_reward() {
-    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    for (p, free) in [(informative_nominal(), true), (SdaParams::default(), false)] {
+        plan_changes_and_base_reward_with(p, free);
+    }
+}
+
+fn plan_changes_and_base_reward_with(params: SdaParams, some_free: bool) {
+    let sda = Sda::new(params, 0.022).unwrap();
     let mut rng = rng_from_seed(1);
     let s0 = sda.initial_state(&mut rng);
     let actions = sda.actions().as_slice().unwrap().to_vec();
@@ -144,8 +254,14 @@ fn plan_changes_and_base_reward() {
             changes += c as usize;
         }
     }
-    // some re-taskings are free (the plan already looks at the OOI), most are not
-    assert!(changes > 100 && changes < 180, "{changes}");
+    if some_free {
+        // greedy max-min: some re-taskings are free (the plan already looks at the OOI), most are
+        // not
+        assert!(changes > 100 && changes < 180, "{changes}");
+    } else {
+        // Table 1's plan never looks at the OOI: every re-tasking changes the plan
+        assert_eq!(changes, 180);
+    }
     assert!(!sda.changes_plan(60, &SdaAction::Retask(0)));
     assert!(!sda.changes_plan(3, &SdaAction::Retask(7)));
 }
