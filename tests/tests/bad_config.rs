@@ -458,6 +458,30 @@ fn every_bad_value_is_rejected_naming_its_field() {
             "problem.params.step_s",
         ),
         (
+            "sda nominal plan revisit interval",
+            Box::new(sda),
+            Set(
+                "/problem/params/nominal_plan/revisit/revisit_interval_s/2",
+                json!(0.0),
+            ),
+            "problem.params.nominal_plan.revisit.revisit_interval_s[2]",
+        ),
+        (
+            "sda nominal plan one entry per object",
+            Box::new(sda),
+            Set(
+                "/problem/params/nominal_plan/revisit/last_observed_s",
+                json!([0.0, 0.0]),
+            ),
+            "problem.params.nominal_plan.revisit.last_observed_s",
+        ),
+        (
+            "sda nominal plan missing",
+            Box::new(sda),
+            Remove("/problem/params/nominal_plan"),
+            "problem",
+        ),
+        (
             "vdptrack prior length",
             Box::new(vdp),
             Set("/prior", json!([0.5, 0.5])),

@@ -10,7 +10,8 @@
 //!   `results/paper-quick.md` instead of the docs.
 //! * `figures [--vdptrack FOLDER] [--sda FOLDER] [--out DIR]`: the panels of the paper's Figures 2
 //!   and 3 (`fig2a.svg` ... `fig2f.svg`, `fig3-vdptrack.svg`, `fig3-sda.svg`) from the stored
-//!   runs of the weight sweeps, into `docs/experiments/figures/`.
+//!   runs of the weight sweeps, into `docs/experiments/figures/`; with only one of the two
+//!   options, only that problem's panels (so the SDA panels need no VDPTrack sweep).
 //!
 //! Results go to `results/<config name>/` (as `mdh run`): an interrupted run continues where it
 //! stopped (seeds fix every run), `--fresh` starts it over.
@@ -125,10 +126,13 @@ struct FigureSet<'a> {
 /// `cargo xtask experiment figures [--vdptrack FOLDER] [--sda FOLDER] [--out DIR]`: every panel
 /// of the paper's Figures 2 and 3 from the stored runs of the two weight sweeps
 /// (`configs/vdptrack-sweep.json`, `configs/sda-sweep.json`; default folders `results/<name>`),
-/// one SVG per panel in `docs/experiments/figures/`.
+/// one SVG per panel in `docs/experiments/figures/`. Given only one of `--vdptrack` / `--sda`,
+/// only that problem's panels are drawn; given neither, both default folders are, and one that does
+/// not exist is skipped with a note (an error when both are missing).
 fn figures(args: &[String]) -> Result<(), String> {
     let mut vdp = root().join("results").join("vdptrack-sweep");
     let mut sda = root().join("results").join("sda-sweep");
+    let (mut given_vdp, mut given_sda) = (false, false);
     let mut out = root().join("docs").join("experiments").join("figures");
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -138,8 +142,14 @@ fn figures(args: &[String]) -> Result<(), String> {
                 .ok_or(format!("{a} needs a value"))
         };
         match a.as_str() {
-            "--vdptrack" => vdp = value()?,
-            "--sda" => sda = value()?,
+            "--vdptrack" => {
+                vdp = value()?;
+                given_vdp = true;
+            }
+            "--sda" => {
+                sda = value()?;
+                given_sda = true;
+            }
             "--out" => out = value()?,
             other => {
                 return Err(format!(
@@ -176,6 +186,18 @@ fn figures(args: &[String]) -> Result<(), String> {
             ],
         },
     ];
+    let wanted = |problem: &str, folder: &Path| match (given_vdp, given_sda) {
+        (false, false) => folder.exists(),
+        _ => (problem == "VDPTrack" && given_vdp) || (problem == "SDA" && given_sda),
+    };
+    if !sets.iter().any(|s| wanted(s.problem, s.folder)) {
+        return Err(format!(
+            "neither {} nor {} exists (run `mdh run configs/vdptrack-sweep.json` or \
+             `mdh run configs/sda-sweep.json` first, or pass the folders with --vdptrack / --sda)",
+            vdp.display(),
+            sda.display()
+        ));
+    }
     for FigureSet {
         problem,
         folder,
@@ -183,6 +205,15 @@ fn figures(args: &[String]) -> Result<(), String> {
         panels,
     } in &sets
     {
+        if !wanted(problem, folder) {
+            if !(given_vdp || given_sda) {
+                eprintln!(
+                    "xtask: {} does not exist; skipping the {problem} panels",
+                    folder.display()
+                );
+            }
+            continue;
+        }
         let spec = mdh_experiment::load_folder_spec(folder, &reg).map_err(|e| {
             format!(
                 "{e}\n(run `mdh run {config}` first, or pass the folder with --{})",
