@@ -2,8 +2,9 @@
 //!
 //! * `cargo xtask validate vdptag [...]`: planner validation against published VDPTag2 numbers
 //!   (module [`validate`]).
-//! * `cargo xtask experiment paper|vdptrack|sda [--quick]`: the paper's experiments (module
-//!   [`experiment`]).
+//! * `cargo xtask experiment paper|vdptrack|sda [--quick]`: the paper's experiments; `figures`,
+//!   the panels of its Figures 2 and 3; `planners`, the planner head-to-head; `tree-particles`,
+//!   the in-tree particle budget study (module [`experiment`]).
 
 mod experiment;
 mod validate;

@@ -10,9 +10,11 @@
 //!   point, split into its Alternative mode (full lines: the runs where the model is true) and
 //!   its Null mode (dashed: the runs where it is not).
 //!
-//! And one panel for comparisons across experiments (docs/experiments/planners.md):
-//! [`grouped_bars_panel`], one group of bars per row (e.g. per reward), one bar per series (e.g.
-//! per planner and time budget), each with its error bar.
+//! And two panels for comparisons across experiments: [`grouped_bars_panel`]
+//! (docs/experiments/planners.md), one group of bars per row (e.g. per reward), one bar per series
+//! (e.g. per planner and time budget), each with its error bar; and [`lines_panel`]
+//! (docs/experiments/vdptrack.md, the in-tree particle budget), one line with error bars per
+//! series against a numeric setting.
 
 use crate::config::Spec;
 use crate::plots::{COLORS, Chart, hypothesis_trace, mean_true_probability};
@@ -224,6 +226,53 @@ pub fn grouped_bars_panel(
         .zip(&colors)
         .map(|(s, c)| (s.label.clone(), c.as_str()))
         .collect();
+    c.legend(&legend);
+    c.finish()
+}
+
+/// One series of [`lines_panel`]: its legend label and its points `(x, value)`.
+pub struct LineSeries {
+    /// Legend label.
+    pub label: String,
+    /// The points, in x order; each value with its standard error.
+    pub points: Vec<(f64, MeanSem)>,
+    /// Dashed instead of solid.
+    pub dashed: bool,
+}
+
+/// Lines with markers and error bars against a numeric setting (e.g. particles per tree node),
+/// one per series; the x axis spans the points, the y axis `y` (or the values when `None`).
+pub fn lines_panel(
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    y: Option<(f64, f64)>,
+    series: &[LineSeries],
+) -> String {
+    let all = || series.iter().flat_map(|s| s.points.iter());
+    let (x0, x1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (x, _)| {
+        (a.min(*x), b.max(*x))
+    });
+    let (x0, x1) = if x0.is_finite() { (x0, x1) } else { (0.0, 1.0) };
+    let pad = 0.04 * (x1 - x0).max(1e-9);
+    let y = y.unwrap_or_else(|| {
+        let (lo, hi) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, m)| {
+            (a.min(m.mean - m.sem), b.max(m.mean + m.sem))
+        });
+        if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) }
+    });
+    let mut c = Chart::new(title, xlabel, ylabel, (x0 - pad, x1 + pad), y);
+    let mut legend = Vec::new();
+    for (i, s) in series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let pts: Vec<(f64, f64)> = s.points.iter().map(|(x, m)| (*x, m.mean)).collect();
+        c.polyline(&pts, color, 2.0, 1.0, s.dashed);
+        for (x, m) in &s.points {
+            c.error_bar(*x, m);
+            c.point(*x, m.mean, color, "");
+        }
+        legend.push((s.label.clone(), color));
+    }
     c.legend(&legend);
     c.finish()
 }
