@@ -413,6 +413,12 @@ fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The value of a `--threads` option.
+fn threads_value(v: Option<&String>) -> Result<usize, String> {
+    v.and_then(|n| n.parse().ok())
+        .ok_or_else(|| "--threads needs a number".to_string())
+}
+
 /// The particle counts per tree node of `cargo xtask experiment tree-particles`.
 const TREE_PARTICLES: [usize; 4] = [25, 50, 100, 250];
 
@@ -427,12 +433,7 @@ fn tree_particles(args: &[String]) -> Result<(), String> {
     while let Some(a) = it.next() {
         match a.as_str() {
             "--fresh" => fresh = true,
-            "--threads" => {
-                threads = it
-                    .next()
-                    .and_then(|n| n.parse().ok())
-                    .ok_or("--threads needs a number")?;
-            }
+            "--threads" => threads = threads_value(it.next())?,
             other => {
                 return Err(format!(
                     "unknown option {other:?}; usage: cargo xtask experiment tree-particles \
@@ -700,12 +701,7 @@ pub fn main(args: &[String]) -> Result<(), String> {
         match a.as_str() {
             "--quick" => quick = true,
             "--fresh" => fresh = true,
-            "--threads" => {
-                threads = it
-                    .next()
-                    .and_then(|n| n.parse().ok())
-                    .ok_or("--threads needs a number")?;
-            }
+            "--threads" => threads = threads_value(it.next())?,
             other => return Err(format!("unknown option {other:?}; {usage}")),
         }
     }
