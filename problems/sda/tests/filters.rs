@@ -138,13 +138,13 @@ fn gm_ukf_identifies_the_hypothesis_better_with_focused_tasking() {
         "P(true) at tau, focused {mean_focused:.3?}, nominal {mean_nominal:.3?}, informative nominal plan {mean_informative:.3?}"
     );
     // Table 1's nominal plan does not look at the OOI before tau: b_H stays at the prior
-    for h in 0..3 {
-        assert!((mean_nominal[h] - 1.0 / 3.0).abs() < 1e-9, "H{h}");
+    for (h, p) in mean_nominal.iter().enumerate() {
+        assert!((p - 1.0 / 3.0).abs() < 1e-9, "H{h}");
     }
     // the large panel is unmistakable once the OOI is looked at
     assert!(mean_focused[2] > 0.99 && mean_informative[2] > 0.95);
     // focused tasking identifies the closest pair (no panel / small panel)
-    for h in 0..2 {
-        assert!(mean_focused[h] > 0.6, "H{h}: {}", mean_focused[h]);
+    for (h, p) in mean_focused.iter().enumerate().take(2) {
+        assert!(*p > 0.6, "H{h}: {p}");
     }
 }

@@ -131,6 +131,7 @@ fn nominal_plan_is_greedy_max_min_over_visible_objects() {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // `j` is a sensor index, not only an index into the plan
 fn nominal_plan_keeps_revisit_custody_and_leaves_the_ooi_alone_before_tau() {
     let p = SdaParams::default();
     let NominalPlanRule::Revisit {
