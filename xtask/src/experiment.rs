@@ -16,7 +16,7 @@
 //! * `planners [--budgets 0.1,0.5] [--runs N] [--problems vdptrack,sda] [--fresh]`: the
 //!   head-to-head of DPW over the MM-PF and MdhPomcpow at equal time per step
 //!   (`configs/planners/`), into docs/experiments/planners.md and its figures.
-//! * `tree-particles [--threads N] [--fresh]`: the in-tree particle budget study on VDPTrack
+//! * `tree-particles [--threads N] [--fresh] [--stored]`: the in-tree particle budget study on VDPTrack
 //!   (`configs/tree-particles/`), into docs/experiments/vdptrack.md and its figures.
 //!
 //! Results go to `results/<config name>/` (as `mdh run`): an interrupted run continues where it
@@ -413,6 +413,29 @@ fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), String> {
     Ok(())
 }
 
+/// The summary of the runs stored for `config` (in `results/<name>`), without running any:
+/// an unfinished experiment is summarised as it is.
+fn stored_rows(config: &Path) -> Result<Done, String> {
+    let reg = mdh_adapters::builtin();
+    let spec = mdh_experiment::cli::load(config, &reg).map_err(|e| e.to_string())?;
+    let folder = root().join("results").join(&spec.config.name);
+    let out = mdh_experiment::report(&folder, &reg).map_err(|e| e.to_string())?;
+    if !out.missing.is_empty() {
+        eprintln!(
+            "xtask: {}: {} runs missing, summarising the {} there",
+            folder.display(),
+            out.missing.len(),
+            out.records.len()
+        );
+    }
+    Ok(Done {
+        spec,
+        rows: out.summary.ok_or("no summary")?,
+        wall_s: 0.0,
+        folder,
+    })
+}
+
 /// The value of a `--threads` option.
 fn threads_value(v: Option<&String>) -> Result<usize, String> {
     v.and_then(|n| n.parse().ok())
@@ -422,22 +445,23 @@ fn threads_value(v: Option<&String>) -> Result<usize, String> {
 /// The particle counts per tree node of `cargo xtask experiment tree-particles`.
 const TREE_PARTICLES: [usize; 4] = [25, 50, 100, 250];
 
-/// `cargo xtask experiment tree-particles [--threads N] [--fresh]`: PFT-DPW's in-tree particle
-/// budget on VDPTrack. Runs `configs/tree-particles/<filter>-<n>.json` (joint and factored MM-PF,
+/// `cargo xtask experiment tree-particles [--threads N] [--fresh] [--stored]`: PFT-DPW's in-tree
+/// particle budget on VDPTrack (`--stored`: summarise the stored runs without running any). Runs `configs/tree-particles/<filter>-<n>.json` (joint and factored MM-PF,
 /// resolution time w 50 and entropy w 50, 20 runs each, the real belief at 250 particles), then
 /// rewrites the `<!-- tree-particles -->` block of docs/experiments/vdptrack.md and draws
 /// `docs/experiments/figures/tree-particles-*.svg`.
 fn tree_particles(args: &[String]) -> Result<(), String> {
-    let (mut threads, mut fresh) = (0usize, false);
+    let (mut threads, mut fresh, mut stored) = (0usize, false, false);
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--fresh" => fresh = true,
+            "--stored" => stored = true,
             "--threads" => threads = threads_value(it.next())?,
             other => {
                 return Err(format!(
                     "unknown option {other:?}; usage: cargo xtask experiment tree-particles \
-                     [--threads N] [--fresh]"
+                     [--threads N] [--fresh] [--stored]"
                 ));
             }
         }
@@ -461,7 +485,14 @@ fn tree_particles(args: &[String]) -> Result<(), String> {
                 .join("configs")
                 .join("tree-particles")
                 .join(format!("{filter}-{n}.json"));
-            done.push((n, run_one(&config, threads, fresh, None)?));
+            done.push((
+                n,
+                if stored {
+                    stored_rows(&config)?
+                } else {
+                    run_one(&config, threads, fresh, None)?
+                },
+            ));
         }
         let points = done.first().map_or(0, |(_, d)| d.rows.len());
         for p in 0..points {
