@@ -2,8 +2,10 @@
 //! experiments.
 //!
 //! * `paper`: both problems' Table 1 rows (`configs/vdptrack.json`, `configs/sda.json`, 50 runs
-//!   per row), then writes `docs/experiments/results.md` with our rows beside the paper's, the
-//!   wall time of each experiment and the planning time per step of each row.
+//!   per row), then the VDPTrack rows that separate our filter's changes (`vdptrack-factored`,
+//!   `-factored-independent`, `-per-substep`, `-box05`), then rewrites the generated part of
+//!   `docs/experiments/results.md` (our rows beside the paper's, the wall time of each experiment,
+//!   the planning time per step of each row), keeping its hand-written part.
 //! * `vdptrack` / `sda`: one of them; prints the comparison and writes it to
 //!   `results/<name>/comparison.md`.
 //! * `--quick`: the `-quick` configs (a few runs); with `paper` the report goes to
@@ -141,12 +143,13 @@ struct FigureSet<'a> {
 
 /// `cargo xtask experiment figures [--vdptrack FOLDER] [--sda FOLDER] [--out DIR]`: every panel
 /// of the paper's Figures 2 and 3 from the stored runs of the two weight sweeps
-/// (`configs/vdptrack-sweep.json`, `configs/sda-sweep.json`; default folders `results/<name>`),
+/// (`configs/vdptrack-sweep-factored.json`: our factored filter, the one the README's headline
+/// rows use; `configs/sda-sweep.json`; default folders `results/<name>`),
 /// one SVG per panel in `docs/experiments/figures/`. Given only one of `--vdptrack` / `--sda`,
 /// only that problem's panels are drawn; given neither, both default folders are, and one that does
 /// not exist is skipped with a note (an error when both are missing).
 fn figures(args: &[String]) -> Result<(), String> {
-    let mut vdp = root().join("results").join("vdptrack-sweep");
+    let mut vdp = root().join("results").join("vdptrack-sweep-factored");
     let mut sda = root().join("results").join("sda-sweep");
     let (mut given_vdp, mut given_sda) = (false, false);
     let mut out = root().join("docs").join("experiments").join("figures");
@@ -182,7 +185,7 @@ fn figures(args: &[String]) -> Result<(), String> {
         FigureSet {
             problem: "VDPTrack",
             folder: &vdp,
-            config: "configs/vdptrack-sweep.json",
+            config: "configs/vdptrack-sweep-factored.json",
             panels: [
                 ("fig2a", Panel::Sweep(ResolutionTime)),
                 ("fig2b", Panel::Sweep(NegativeEntropy)),
@@ -208,7 +211,7 @@ fn figures(args: &[String]) -> Result<(), String> {
     };
     if !sets.iter().any(|s| wanted(s.problem, s.folder)) {
         return Err(format!(
-            "neither {} nor {} exists (run `mdh run configs/vdptrack-sweep.json` or \
+            "neither {} nor {} exists (run `mdh run configs/vdptrack-sweep-factored.json` or \
              `mdh run configs/sda-sweep.json` first, or pass the folders with --vdptrack / --sda)",
             vdp.display(),
             sda.display()
@@ -711,6 +714,53 @@ fn head_to_head_figures(problem: &str, series: &[(String, Done)]) -> Vec<(&'stat
     ]
 }
 
+/// The configs of `cargo xtask experiment paper`, in order, with what each one is: the paper's
+/// Table 1 (VDPTrack with the paper's joint MM-PF, SDA), then the VDPTrack rows that separate our
+/// filter's changes (issue 13).
+const PAPER_CONFIGS: &[(&str, &str)] = &[
+    (
+        "vdptrack",
+        "The paper's filter: the joint MM-PF, 250 particles per hypothesis, independent random \
+         numbers per hypothesis, noise added once per decision step; box [-4, 4]^2, step 0.5.",
+    ),
+    (
+        "sda",
+        "The Table 1 scenario of docs/experiments/sda.md: a revisit-driven nominal plan that does \
+         not look at the object of interest before tau, panel B = 1.1, a UKF per hypothesis.",
+    ),
+    (
+        "vdptrack-factored",
+        "Our filter: one particle set per object (250 each), plus common random numbers across \
+         the hypotheses' filters. The README's headline rows.",
+    ),
+    (
+        "vdptrack-factored-independent",
+        "The factored filter with independent random numbers per hypothesis: the effect of \
+         factoring alone.",
+    ),
+    (
+        "vdptrack-per-substep",
+        "The paper's joint filter with the noise rule of the paper's text (`noise_rule: \
+         \"per_substep\"`: process noise after each RK4 substep).",
+    ),
+    (
+        "vdptrack-box05",
+        "The paper's joint filter with the initial box and step of the paper's text: \
+         [-0.5, 0)^2 and a decision step of 0.1 (dt 0.05 x 2 RK4 substeps).",
+    ),
+];
+
+/// Where the hand-written part of docs/experiments/results.md begins; `paper` keeps it.
+const KEPT_MARKER: &str = "<!-- hand-written below: kept by cargo xtask experiment paper -->";
+
+/// The 1-minute load average, as the machine's load at the start of a run ("unknown" off Linux).
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "unknown".into())
+}
+
 /// Entry point of `cargo xtask experiment`.
 pub fn main(args: &[String]) -> Result<(), String> {
     if args.first().map(String::as_str) == Some("figures") {
@@ -736,15 +786,18 @@ pub fn main(args: &[String]) -> Result<(), String> {
             other => return Err(format!("unknown option {other:?}; {usage}")),
         }
     }
-    let names: &[&str] = match which {
-        "paper" => &["vdptrack", "sda"],
-        "vdptrack" => &["vdptrack"],
-        "sda" => &["sda"],
+    // The Table 1 configs first (the paper's seven rows), then the controlled VDPTrack rows.
+    let names: Vec<&str> = match (which, quick) {
+        ("paper", false) => PAPER_CONFIGS.iter().map(|(n, _)| *n).collect(),
+        ("paper", true) => vec!["vdptrack", "sda"],
+        ("vdptrack", _) => vec!["vdptrack"],
+        ("sda", _) => vec!["sda"],
         _ => return Err(usage.into()),
     };
+    let load_at_start = load_average();
     let start = Instant::now();
     let mut done = Vec::new();
-    for n in names {
+    for n in &names {
         let file = if quick {
             format!("{n}-quick.json")
         } else {
@@ -759,29 +812,57 @@ pub fn main(args: &[String]) -> Result<(), String> {
     let total = start.elapsed().as_secs_f64();
     if which == "paper" {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let table1: f64 = done
+            .iter()
+            .filter(|d| matches!(d.spec.config.name.as_str(), "vdptrack" | "sda"))
+            .map(|d| d.wall_s)
+            .sum();
         let mut s = format!(
             "# Results: the paper's Table 1\n\nGenerated by `cargo xtask experiment paper{}` on a \
-             machine with {cores} cores: both problems took {:.0} s ({:.1} min) in total. \
+             machine with {cores} cores (load average at the start: {}): the paper's seven rows \
+             (`configs/vdptrack.json` and `configs/sda.json`, 50 runs per row) took {:.0} s \
+             ({:.1} min); with the controlled VDPTrack rows, {:.0} s ({:.1} min) in total. \
              Numbers are mean (SEM); base reward is the discounted cumulative base reward with \
-             the true states; steps to decide are averaged over the runs that decided. The last \
-             column is (ours - paper) / sqrt(SEM_ours^2 + SEM_paper^2) for the base reward.\n\n",
+             the true states; steps to decide are averaged over the runs that decided; success \
+             columns are percentages of all runs. The last column of each comparison is \
+             (ours - paper) / sqrt(SEM_ours^2 + SEM_paper^2) for the base reward. A binomial \
+             standard error of a success rate over 50 runs is up to 7 points.\n\n",
             if quick { " --quick" } else { "" },
+            load_at_start,
+            table1,
+            table1 / 60.0,
             total,
             total / 60.0
         );
+        let notes: std::collections::HashMap<&str, &str> = PAPER_CONFIGS.iter().copied().collect();
         for d in &done {
-            s.push_str(&section(d, threads));
+            let text = section(d, threads);
+            // The config's one-line description goes under its heading.
+            match (
+                notes.get(d.spec.config.name.as_str()),
+                text.split_once("\n\n"),
+            ) {
+                (Some(note), Some((head, rest))) => {
+                    let _ = write!(s, "{head}\n\n{note}\n\n{rest}");
+                }
+                _ => s.push_str(&text),
+            }
         }
         let path = if quick {
             root().join("results").join("paper-quick.md")
         } else {
             root().join("docs").join("experiments").join("results.md")
         };
-        // The benchmark figures ("## Speed" to the end) are measured separately: keep them.
-        if let Ok(old) = std::fs::read_to_string(&path)
-            && let Some(i) = old.find("\n## Speed")
-        {
-            s.push_str(&old[i + 1..]);
+        // The hand-written part (the reading of the rows, the figures, the benchmark figures) is
+        // kept: everything from the marker on, or failing that from "## Speed" on.
+        if let Ok(old) = std::fs::read_to_string(&path) {
+            if let Some(i) = old.find(KEPT_MARKER) {
+                s.push_str(&old[i..]);
+            } else if let Some(i) = old.find("\n## Speed") {
+                s.push_str(KEPT_MARKER);
+                s.push('\n');
+                s.push_str(&old[i + 1..]);
+            }
         }
         std::fs::write(&path, s).map_err(|e| format!("{}: {e}", path.display()))?;
         eprintln!("xtask: wrote {}", path.display());
