@@ -499,7 +499,11 @@ fn tree_particles(args: &[String]) -> Result<(), String> {
         }
         let points = done.first().map_or(0, |(_, d)| d.rows.len());
         for p in 0..points {
-            let label = format!("{filter}, {}", done[0].1.rows[p].label);
+            // Short enough for the legend: "factored, res. time w=50".
+            let label = format!(
+                "{filter}, {}",
+                done[0].1.rows[p].label.replace("resolution_time", "res. time")
+            );
             let dashed = filter == "factored";
             let (mut s, mut b, mut q) = (Vec::new(), Vec::new(), Vec::new());
             for (n, d) in &done {

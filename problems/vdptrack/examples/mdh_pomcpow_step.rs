@@ -7,12 +7,14 @@
 //! cargo run --release -p vdptrack --example mdh_pomcpow_step
 //! ```
 
+#[path = "common/mod.rs"]
+mod common;
 use mdh_belief::{ParticleFilterConfig, mm_pf};
 use mdh_core::{
     DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, PlanInfo, Planner, Pomdp,
     StateRollout, Updater, rng_from_seed,
 };
-use mdh_planner::{Dpw, DpwConfig, FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig};
+use mdh_planner::{Dpw, FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig};
 use vdptrack::{PAPER_OOI_MUS, VdpTrack, VdpTrackParams};
 
 fn report(label: &str, infos: &[(usize, PlanInfo<usize>)]) {
@@ -114,14 +116,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
             node_beliefs(&p);
         }
-        let config = DpwConfig {
-            tree_queries: 1000,
-            depth: 20,
-            exploration_constant: 20.0,
-            k_state: 2.0,
-            alpha_state: 0.1,
-            ..DpwConfig::default()
-        };
+        let config = common::table1_dpw();
         let mut p = Dpw::new(&mdp, config, StateRollout(FixedPolicy(1usize)))?;
         let infos = (0..5)
             .map(|i| p.action(b, &mut rng_from_seed(10 + i)))

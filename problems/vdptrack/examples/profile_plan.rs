@@ -12,12 +12,14 @@
 //! numbers), the number of plans (default 2), and optionally `tree_particles` (the root reduced
 //! to that many particles per hypothesis, PFT-DPW's in-tree budget).
 
+#[path = "common/mod.rs"]
+mod common;
 use mdh_belief::{ParticleFilterConfig, mm_factored_pf, mm_pf};
 use mdh_core::{
     DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, MdhBmdp, Planner,
     ReduceBelief, StateRollout, rng_from_seed,
 };
-use mdh_planner::{Dpw, DpwConfig};
+use mdh_planner::Dpw;
 use vdptrack::{PAPER_OOI_MUS, VdpTrack, VdpTrackParams};
 
 fn plans<U: ReduceBelief<Model = VdpTrack>>(
@@ -25,14 +27,7 @@ fn plans<U: ReduceBelief<Model = VdpTrack>>(
     n: usize,
     tree_particles: Option<usize>,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let config = DpwConfig {
-        tree_queries: 1000,
-        depth: 20,
-        exploration_constant: 20.0,
-        k_state: 2.0,
-        alpha_state: 0.1,
-        ..DpwConfig::default()
-    };
+    let config = common::table1_dpw();
     let mut rng = rng_from_seed(1);
     let b = mdp.initial_belief(&mut rng)?;
     let b = match tree_particles {
