@@ -502,7 +502,9 @@ fn tree_particles(args: &[String]) -> Result<(), String> {
             // Short enough for the legend: "factored, res. time w=50".
             let label = format!(
                 "{filter}, {}",
-                done[0].1.rows[p].label.replace("resolution_time", "res. time")
+                done[0].1.rows[p]
+                    .label
+                    .replace("resolution_time", "res. time")
             );
             let dashed = filter == "factored";
             let (mut s, mut b, mut q) = (Vec::new(), Vec::new(), Vec::new());
