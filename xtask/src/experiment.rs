@@ -143,13 +143,14 @@ struct FigureSet<'a> {
 
 /// `cargo xtask experiment figures [--vdptrack FOLDER] [--sda FOLDER] [--out DIR]`: every panel
 /// of the paper's Figures 2 and 3 from the stored runs of the two weight sweeps
-/// (`configs/vdptrack-sweep-factored.json`: our factored filter, the one the README's headline
-/// rows use; `configs/sda-sweep.json`; default folders `results/<name>`),
+/// (`configs/vdptrack-sweep.json`, the paper's joint MM-PF; `configs/sda-sweep.json`; default
+/// folders `results/<name>`; `--vdptrack results/vdptrack-sweep-factored` draws our factored
+/// filter's sweep instead),
 /// one SVG per panel in `docs/experiments/figures/`. Given only one of `--vdptrack` / `--sda`,
 /// only that problem's panels are drawn; given neither, both default folders are, and one that does
 /// not exist is skipped with a note (an error when both are missing).
 fn figures(args: &[String]) -> Result<(), String> {
-    let mut vdp = root().join("results").join("vdptrack-sweep-factored");
+    let mut vdp = root().join("results").join("vdptrack-sweep");
     let mut sda = root().join("results").join("sda-sweep");
     let (mut given_vdp, mut given_sda) = (false, false);
     let mut out = root().join("docs").join("experiments").join("figures");
@@ -185,7 +186,7 @@ fn figures(args: &[String]) -> Result<(), String> {
         FigureSet {
             problem: "VDPTrack",
             folder: &vdp,
-            config: "configs/vdptrack-sweep-factored.json",
+            config: "configs/vdptrack-sweep.json",
             panels: [
                 ("fig2a", Panel::Sweep(ResolutionTime)),
                 ("fig2b", Panel::Sweep(NegativeEntropy)),
@@ -211,7 +212,7 @@ fn figures(args: &[String]) -> Result<(), String> {
     };
     if !sets.iter().any(|s| wanted(s.problem, s.folder)) {
         return Err(format!(
-            "neither {} nor {} exists (run `mdh run configs/vdptrack-sweep-factored.json` or \
+            "neither {} nor {} exists (run `mdh run configs/vdptrack-sweep.json` or \
              `mdh run configs/sda-sweep.json` first, or pass the folders with --vdptrack / --sda)",
             vdp.display(),
             sda.display()
