@@ -166,20 +166,9 @@ impl<P: FactoredPomdp> FactoredParticleFilter<P> {
 }
 
 impl<P: FactoredPomdp> ReduceBelief for FactoredParticleFilter<P> {
-    /// Every factor with more than `n` particles reduced by [`ParticleBelief::systematic`].
+    /// Every factor reduced by [`ParticleBelief::at_most`]`(n)`.
     fn reduce(&self, b: &Self::Belief, n: usize) -> Self::Belief {
-        FactoredBelief::new(
-            b.factors
-                .iter()
-                .map(|p| {
-                    if p.len() <= n {
-                        p.clone()
-                    } else {
-                        p.systematic(n)
-                    }
-                })
-                .collect(),
-        )
+        FactoredBelief::new(b.factors.iter().map(|p| p.at_most(n)).collect())
     }
 }
 

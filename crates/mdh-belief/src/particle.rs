@@ -283,6 +283,19 @@ impl<S> ParticleBelief<S> {
         Self::uniform(states)
     }
 
+    /// At most `n` particles: a clone when the belief has `n` or fewer, else
+    /// [`systematic`](Self::systematic)`(n)` (the in-tree reduction of [`ReduceBelief`]).
+    pub fn at_most(&self, n: usize) -> Self
+    where
+        S: Clone,
+    {
+        if self.len() <= n {
+            self.clone()
+        } else {
+            self.systematic(n)
+        }
+    }
+
     /// `sum_j w_j f(s_j)`.
     pub fn expectation<F: FnMut(&S) -> f64>(&self, mut f: F) -> f64 {
         self.particles
@@ -441,13 +454,9 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
 }
 
 impl<P: ObservationModel> ReduceBelief for ParticleFilter<P> {
-    /// [`ParticleBelief::systematic`] to `n` particles when `b` has more.
+    /// [`ParticleBelief::at_most`]`(n)`.
     fn reduce(&self, b: &Self::Belief, n: usize) -> Self::Belief {
-        if b.len() <= n {
-            b.clone()
-        } else {
-            b.systematic(n)
-        }
+        b.at_most(n)
     }
 }
 

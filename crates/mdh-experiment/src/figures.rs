@@ -198,14 +198,16 @@ pub fn grouped_bars_panel(
     let mut c = Chart::categorical(title, ylabel, (-0.5, n - 0.5), (lo, hi));
     let k = series.len().max(1) as f64;
     let width = 0.8 / k;
-    let color_of = |i: usize, s: &BarSeries| -> String {
-        s.color
-            .clone()
-            .unwrap_or_else(|| COLORS[i % COLORS.len()].to_string())
-    };
-    for (i, s) in series.iter().enumerate() {
-        let color = color_of(i, s);
-        let color = color.as_str();
+    let colors: Vec<String> = series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            s.color
+                .clone()
+                .unwrap_or_else(|| COLORS[i % COLORS.len()].to_string())
+        })
+        .collect();
+    for (i, (s, color)) in series.iter().zip(&colors).enumerate() {
         for (g, v) in s.values.iter().enumerate() {
             let Some(m) = v else { continue };
             let x0 = g as f64 - 0.4 + width * i as f64;
@@ -216,11 +218,6 @@ pub fn grouped_bars_panel(
     for (g, label) in groups.iter().enumerate() {
         c.label_below(g as f64, label);
     }
-    let colors: Vec<String> = series
-        .iter()
-        .enumerate()
-        .map(|(i, s)| color_of(i, s))
-        .collect();
     let legend: Vec<(String, &str)> = series
         .iter()
         .zip(&colors)
