@@ -9,7 +9,7 @@
 //! module) once per factor with that factor's transition and likelihood term, and a factor whose
 //! term is 0 keeps its weights (it is never resampled by another factor's evidence).
 //!
-//! Particles are propagated in batches of eight through
+//! Particles are propagated in batches of 32 (then 8, then one) through
 //! [`FactoredPomdp::factor_transitions`], so that a problem can integrate several particles in
 //! lock-step (one factor's integration is a serial dependency chain, which a joint state of
 //! several factors interleaves for free).
@@ -21,7 +21,7 @@
 //! [`FactoredBelief::sum_expectation`] is the `O(n K)` exact answer for sums of per-factor terms.
 
 use crate::particle::{
-    ParticleBelief, ParticleFilterConfig, Propagated, propagate, select_ancestors,
+    BatchStep, ParticleBelief, ParticleFilterConfig, Propagated, propagate, select_ancestors,
 };
 use mdh_core::{
     ActionOf, Error, FactoredPomdp, ObservationOf, ReduceBelief, Result, StateOf, Update, Updater,
@@ -55,6 +55,16 @@ impl<F> FactoredBelief<F> {
             .enumerate()
             .map(|(k, p)| p.expectation(|s| f(k, s)))
             .sum()
+    }
+}
+
+/// [`FactoredPomdp::factor_transitions`] of factor `k` with action `a`, for [`propagate`].
+struct FactorTransitions<'a, P: FactoredPomdp>(&'a P, usize, &'a P::Action);
+
+impl<P: FactoredPomdp, R: Rng + ?Sized> BatchStep<P::Factor, R> for FactorTransitions<'_, P> {
+    #[inline]
+    fn many<const B: usize>(&mut self, s: [&P::Factor; B], rng: &mut R) -> [P::Factor; B] {
+        self.0.factor_transitions(self.1, s, self.2, rng)
     }
 }
 
@@ -216,8 +226,7 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
                 &ancestors,
                 rng,
                 &mut out,
-                |prior, rng| m.factor_transitions(k, prior, a, rng),
-                |s, rng| m.factor_transition(k, s, a, rng),
+                FactorTransitions(m, k, a),
                 |s, sp| {
                     (
                         m.factor_log_likelihood(k, s, a, sp, o),

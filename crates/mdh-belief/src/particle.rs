@@ -9,9 +9,10 @@
 //!    the previous one: the posterior a caller sees keeps its weights (so its mean, covariance and
 //!    ESS carry the observation's full information), and the resampled ancestors are propagated
 //!    straight into the new particle vector, so no state is ever cloned.
-//! 2. **Propagate** each (ancestor) particle with the model's generative transition, eight at a
-//!    time through `Pomdp::transitions` (which a problem may override to integrate a batch in
-//!    lock-step; the random numbers are drawn as one call per particle would draw them).
+//! 2. **Propagate** each (ancestor) particle with the model's generative transition, 32 at a
+//!    time (then 8, then one) through `Pomdp::transitions`, which a problem may override to
+//!    integrate a batch in lock-step; the random numbers are drawn as one call per particle would
+//!    draw them, so the batch sizes never change a result.
 //! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
 //!    `w'_j = w_j exp(ll_j - max_k ll_k)`, then normalised; the prior weights are kept (multiplied
 //!    into) when no resampling happened. (Should that sum be subnormal, because the particles that
@@ -422,20 +423,12 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
         let mut ancestors = Vec::new();
         let resampled = select_ancestors(&self.config, b, rng, &mut ancestors)?;
         let mut out = Propagated::new(b.len(), resampled);
-        propagate(
-            b,
-            &ancestors,
-            rng,
-            &mut out,
-            |prior, rng| m.transitions(prior, a, rng),
-            |s, rng| m.transition(s, a, rng),
-            |s, sp| {
-                (
-                    m.observation_log_likelihood(s, a, sp, o),
-                    m.reward(s, a, sp),
-                )
-            },
-        );
+        propagate(b, &ancestors, rng, &mut out, Transitions(m, a), |s, sp| {
+            (
+                m.observation_log_likelihood(s, a, sp, o),
+                m.reward(s, a, sp),
+            )
+        });
         out.finish(b)
     }
 
@@ -496,8 +489,7 @@ impl<P: ParticleModel> Filter for ParticleFilter<P> {
             &ancestors,
             rng,
             &mut out,
-            |prior, rng| m.sample_transitions(prior, a, rng),
-            |s, rng| m.sample_transition(s, a, rng),
+            SampleTransitions(m, a),
             |_, _| (0.0, 0.0),
         );
         Ok(ParticleBelief {
@@ -525,8 +517,7 @@ impl<P: ParticleModel> Filter for ParticleFilter<P> {
             &ancestors,
             rng,
             &mut out,
-            |prior, rng| m.sample_transitions(prior, a, rng),
-            |s, rng| m.sample_transition(s, a, rng),
+            SampleTransitions(m, a),
             |s, sp| (m.log_likelihood(s, a, sp, o), 0.0),
         );
         let up = out.finish(b)?;
@@ -544,46 +535,91 @@ fn needs_resampling(config: &ParticleFilterConfig, ess: f64, n: usize) -> bool {
     t >= 1.0 || ess < t * n as f64
 }
 
-/// Particles propagated per batched transition call ([`Pomdp::transitions`],
-/// [`mdh_core::FactoredPomdp::factor_transitions`]).
+/// The batch sizes of [`propagate`]'s batched transition calls ([`Pomdp::transitions`],
+/// [`mdh_core::FactoredPomdp::factor_transitions`]): as many batches of `WIDE` as fit, then of
+/// `BATCH`, then single particles. Wide batches give a problem that integrates in lock-step enough
+/// independent dependency chains to fill wide vector units; the batch sizes never change a result
+/// (the batched methods draw as one call per particle would).
 ///
 /// [`Pomdp::transitions`]: mdh_core::Pomdp::transitions
+pub(crate) const WIDE: usize = 32;
+/// See [`WIDE`].
 pub(crate) const BATCH: usize = 8;
 
+/// A transition drawn for a batch of any size `B`: what [`propagate`] calls, one implementation
+/// per batched model method.
+pub(crate) trait BatchStep<S, R: ?Sized> {
+    /// The next states of the batch `s`, in order.
+    fn many<const B: usize>(&mut self, s: [&S; B], rng: &mut R) -> [S; B];
+}
+
+/// [`Pomdp::transitions`](mdh_core::Pomdp::transitions) with action `a`.
+struct Transitions<'a, P: ObservationModel>(&'a P, &'a P::Action);
+
+impl<P: ObservationModel, R: Rng + ?Sized> BatchStep<P::State, R> for Transitions<'_, P> {
+    #[inline]
+    fn many<const B: usize>(&mut self, s: [&P::State; B], rng: &mut R) -> [P::State; B] {
+        self.0.transitions(s, self.1, rng)
+    }
+}
+
+/// [`ParticleModel::sample_transitions`] with action `a`.
+struct SampleTransitions<'a, P: ParticleModel>(&'a P, &'a P::Action);
+
+impl<P: ParticleModel, R: Rng + ?Sized> BatchStep<P::State, R> for SampleTransitions<'_, P> {
+    #[inline]
+    fn many<const B: usize>(&mut self, s: [&P::State; B], rng: &mut R) -> [P::State; B] {
+        self.0.sample_transitions(s, self.1, rng)
+    }
+}
+
 /// Phase 2 of an SIR update (the algorithm of the module documentation), shared by the joint and
-/// the factored filter: propagates the prior particles of `b` named by `ancestors`, in order,
-/// [`BATCH`] at a time with `many` and the remainder with `one`, and records each new particle
-/// with `score(s, s') = (ln p(o | s, a, s'), belief reward)`.
-pub(crate) fn propagate<S, R, M, O, G>(
+/// the factored filter: propagates the prior particles of `b` named by `ancestors`, in order, in
+/// batches of [`WIDE`], then [`BATCH`], then one, and records each new particle with
+/// `score(s, s') = (ln p(o | s, a, s'), belief reward)`.
+pub(crate) fn propagate<S, R, T, G>(
     b: &ParticleBelief<S>,
     ancestors: &[usize],
     rng: &mut R,
     out: &mut Propagated<S>,
-    mut many: M,
-    mut one: O,
+    mut step: T,
     mut score: G,
 ) where
     R: Rng + ?Sized,
-    M: FnMut([&S; BATCH], &mut R) -> [S; BATCH],
-    O: FnMut(&S, &mut R) -> S,
+    T: BatchStep<S, R>,
+    G: FnMut(&S, &S) -> (f64, f64),
+{
+    let rest = propagate_batches::<WIDE, _, _, _, _>(b, ancestors, rng, out, &mut step, &mut score);
+    let rest = propagate_batches::<BATCH, _, _, _, _>(b, rest, rng, out, &mut step, &mut score);
+    propagate_batches::<1, _, _, _, _>(b, rest, rng, out, &mut step, &mut score);
+}
+
+/// [`propagate`] for as many batches of `B` as `ancestors` holds; returns the ancestors left.
+#[inline]
+fn propagate_batches<'a, const B: usize, S, R, T, G>(
+    b: &ParticleBelief<S>,
+    ancestors: &'a [usize],
+    rng: &mut R,
+    out: &mut Propagated<S>,
+    step: &mut T,
+    score: &mut G,
+) -> &'a [usize]
+where
+    R: Rng + ?Sized,
+    T: BatchStep<S, R>,
     G: FnMut(&S, &S) -> (f64, f64),
 {
     let parts = &b.particles;
-    let mut batches = ancestors.chunks_exact(BATCH);
+    let mut batches = ancestors.chunks_exact(B);
     for batch in &mut batches {
-        let prior: [&S; BATCH] = std::array::from_fn(|i| &parts[batch[i]]);
-        let next = many(prior, rng);
+        let prior: [&S; B] = std::array::from_fn(|i| &parts[batch[i]]);
+        let next = step.many(prior, rng);
         for ((sp, s), &j) in next.into_iter().zip(prior).zip(batch) {
             let (l, r) = score(s, &sp);
             out.push(b, j, sp, l, r);
         }
     }
-    for &j in batches.remainder() {
-        let s = &parts[j];
-        let sp = one(s, rng);
-        let (l, r) = score(s, &sp);
-        out.push(b, j, sp, l, r);
-    }
+    batches.remainder()
 }
 
 /// Phase 1 of an SIR update: fills `ancestors` with the index of the prior particle each new

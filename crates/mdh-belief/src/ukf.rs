@@ -384,6 +384,21 @@ trait Core<const N: usize, const M: usize> {
         a: &Self::A,
         o: Option<&Self::O>,
     ) -> (SVector<f64, N>, f64);
+    /// [`point`](Self::point) of every sigma point in `xs`, into `ys` and `rs` (one call per point
+    /// by default; a view may batch them, with the same results).
+    fn points(
+        &self,
+        c: &Self::Ctx,
+        xs: &[SVector<f64, N>],
+        a: &Self::A,
+        o: Option<&Self::O>,
+        ys: &mut [SVector<f64, N>],
+        rs: &mut [f64],
+    ) {
+        for ((x, y), r) in xs.iter().zip(ys).zip(rs) {
+            (*y, *r) = self.point(c, x, a, o);
+        }
+    }
     fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N>;
     fn residual_x(&self, x: &SVector<f64, N>, x_hat: &SVector<f64, N>) -> SVector<f64, N>;
     fn z_count(&self, a: &Self::A, o: &Self::O) -> usize;
@@ -436,6 +451,23 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Core<N, M> for Pomd
         let r = o.map_or(0.0, |_| m.reward(&s, a, &sp));
         (m.state_vector(&sp), r)
     }
+    /// Through [`GaussianModel::mean_transitions`], 8 points at a time, then 4, then one.
+    fn points(
+        &self,
+        c: &P::State,
+        xs: &[SVector<f64, N>],
+        a: &P::Action,
+        o: Option<&P::Observation>,
+        ys: &mut [SVector<f64, N>],
+        rs: &mut [f64],
+    ) {
+        let m = self.0;
+        let mut done = point_batches::<P, N, M, 8>(m, c, xs, a, o, ys, rs);
+        let (xs, ys, rs) = (&xs[done..], &mut ys[done..], &mut rs[done..]);
+        done = point_batches::<P, N, M, 4>(m, c, xs, a, o, ys, rs);
+        let (xs, ys, rs) = (&xs[done..], &mut ys[done..], &mut rs[done..]);
+        point_batches::<P, N, M, 1>(m, c, xs, a, o, ys, rs);
+    }
     fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N> {
         self.0.state_mean(points, w)
     }
@@ -471,6 +503,34 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Core<N, M> for Pomd
     fn finish(&self, c: P::State, mean: &SVector<f64, N>) -> P::State {
         self.0.with_state_vector(&c, mean)
     }
+}
+
+/// [`Core::points`] of the POMDP view for as many batches of `B` as `xs` holds; returns how many
+/// points it did.
+#[inline]
+fn point_batches<P: GaussianModel<N, M>, const N: usize, const M: usize, const B: usize>(
+    m: &P,
+    c: &P::State,
+    xs: &[SVector<f64, N>],
+    a: &P::Action,
+    o: Option<&P::Observation>,
+    ys: &mut [SVector<f64, N>],
+    rs: &mut [f64],
+) -> usize {
+    let batches = xs.len() / B;
+    for ((x, y), r) in xs
+        .chunks_exact(B)
+        .zip(ys.chunks_exact_mut(B))
+        .zip(rs.chunks_exact_mut(B))
+    {
+        let s: [P::State; B] = std::array::from_fn(|i| m.with_state_vector(c, &x[i]));
+        let sp = m.mean_transitions(s.each_ref(), a);
+        for i in 0..B {
+            r[i] = o.map_or(0.0, |_| m.reward(&s[i], a, &sp[i]));
+            y[i] = m.state_vector(&sp[i]);
+        }
+    }
+    batches * B
 }
 
 /// The filter view: no reward, the context evolves by [`KalmanModel::next_context`].
@@ -562,10 +622,11 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
         let (y0, next0, q, r0) = m.centre(&b.context, &b.mean, a, o);
         ys[0] = y0;
         let mut expected_reward = wm[0] * r0;
-        for i in 1..k_points {
-            let (y, r) = m.point(&b.context, &xs[i], a, o);
-            ys[i] = y;
-            expected_reward += wm[i] * r;
+        let mut rs_buf: Weights<N> = [[0.0; N]; 3];
+        let rs = &mut rs_buf.as_flattened_mut()[..k_points];
+        m.points(&b.context, &xs[1..], a, o, &mut ys[1..], &mut rs[1..]);
+        for (&w, &r) in wm[1..].iter().zip(&rs[1..]) {
+            expected_reward += w * r;
         }
         let mut mean = m.x_mean(ys, wm);
         let mut cov = q;

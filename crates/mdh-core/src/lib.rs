@@ -36,6 +36,7 @@ mod multiple;
 mod pomdp;
 pub mod rng;
 mod rollout;
+pub mod simd;
 mod updater;
 
 pub use bmdp::{JointBelief, MdhBmdp, MdhUpdateInfo};
@@ -54,6 +55,7 @@ pub use multiple::{
 pub use pomdp::{Actions, FactoredPomdp, GaussianModel, ObservationModel, Pomdp, Transition};
 pub use rng::{SimRng, derive_seed, rng_from_seed};
 pub use rollout::{FixedPolicy, RandomPolicy, RolloutPolicy, StateRollout, rollout};
+pub use simd::Vectorizer;
 pub use updater::{ActionOf, ObservationOf, Recovery, ReduceBelief, StateOf, Update, Updater};
 
 /// The versions of nalgebra, rand and rand_distr this crate is built with, so that a user need

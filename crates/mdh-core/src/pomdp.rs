@@ -219,6 +219,18 @@ pub trait GaussianModel<const N: usize, const M: usize>: Pomdp {
     /// carried forward (e.g. `t + 1`).
     fn mean_transition(&self, s: &Self::State, a: &Self::Action) -> Self::State;
 
+    /// The noise-free transitions of a batch of `B` states, as `B` calls of
+    /// [`mean_transition`](Self::mean_transition) would give (the default). A Kalman-type filter
+    /// propagates its sigma points through this method, so a problem may override it to integrate
+    /// the batch in lock-step; the results must be those of the single calls.
+    fn mean_transitions<const B: usize>(
+        &self,
+        s: [&Self::State; B],
+        a: &Self::Action,
+    ) -> [Self::State; B] {
+        s.map(|s| self.mean_transition(s, a))
+    }
+
     /// Process noise covariance `Q` for a step from `s` with action `a`.
     fn process_noise(&self, s: &Self::State, a: &Self::Action) -> SMatrix<f64, N, N>;
 

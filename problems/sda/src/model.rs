@@ -4,9 +4,9 @@
 use crate::params::{MAX_SENSORS, NominalPlanRule, SdaParams, SiteParams};
 use crate::physics::{
     ForceModel, GroundSite, OrbitState, Topocentric, argument_of_latitude, circular_state,
-    eci_to_ecef, propagate, rk4_step, wrap_pi, wrap_two_pi,
+    eci_to_ecef, propagate, propagate_lanes, rk4_step, wrap_pi, wrap_two_pi,
 };
-use mdh_core::{Actions, Error, GaussianModel, ObservationModel, Pomdp};
+use mdh_core::{Actions, Error, GaussianModel, ObservationModel, Pomdp, Vectorizer};
 use nalgebra::{SMatrix, SVector, Vector3};
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
@@ -135,6 +135,9 @@ pub struct Sda {
     q: SMatrix<f64, 6, 6>,
     /// Per-axis lower Cholesky factor of the white-acceleration noise: (l11, l21, l22).
     q_chol: (f64, f64, f64),
+    /// The vector level of the batched sigma-point propagation (`MDH_SIMD`; never changes a
+    /// result).
+    simd: Vectorizer,
 }
 
 /// Index of the object of interest in the catalogue.
@@ -388,7 +391,15 @@ impl Sda {
             actions,
             q,
             q_chol,
+            simd: Vectorizer::from_env()?,
         })
+    }
+
+    /// The same model with its batched paths run at vector level `simd` instead of `MDH_SIMD`'s
+    /// (the results are the same bits; for tests and measurements).
+    pub fn with_vectorizer(mut self, simd: Vectorizer) -> Self {
+        self.simd = simd;
+        self
     }
 
     /// The scenario parameters.
@@ -664,6 +675,26 @@ impl GaussianModel<6, 3> for Sda {
             x: self.propagate_step(&s.x),
             t: s.t + 1,
         }
+    }
+
+    /// The batch's orbits integrated in lock-step ([`propagate_lanes`]) at the dispatched vector
+    /// level: the same bits as one [`mean_transition`](Self::mean_transition) per state.
+    fn mean_transitions<const B: usize>(&self, s: [&SdaState; B], _a: &SdaAction) -> [SdaState; B] {
+        let x: [[f64; B]; 6] = std::array::from_fn(|j| std::array::from_fn(|i| s[i].x[j]));
+        let (step, max_sub, b, forces) = (
+            self.params.step_s,
+            self.params.max_substep_s,
+            self.b,
+            self.params.forces,
+        );
+        let y = self.simd.run(
+            #[inline(always)]
+            move || propagate_lanes(&x, step, max_sub, b, forces),
+        );
+        std::array::from_fn(|i| SdaState {
+            x: OrbitState::from_fn(|j, _| y[j][i]),
+            t: s[i].t + 1,
+        })
     }
 
     fn process_noise(&self, _s: &SdaState, _a: &SdaAction) -> SMatrix<f64, 6, 6> {

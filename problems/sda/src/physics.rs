@@ -169,6 +169,111 @@ pub fn propagate(
     y
 }
 
+/// `B` ECI states as coordinate arrays (structure of arrays): `x[j][i]` is coordinate `j` of state
+/// `i`. The lane functions below evaluate, lane by lane, exactly the expressions of their scalar
+/// counterparts ([`acceleration`], [`rk4_step`], [`propagate`]), so each lane's result is
+/// bit-identical to the scalar one while the lanes vectorise (the density's table look-up and
+/// `exp` stay one scalar call per lane).
+pub type OrbitLanes<const B: usize> = [[f64; B]; 6];
+
+/// [`acceleration`] of every lane of `x`.
+#[inline(always)]
+fn acceleration_lanes<const B: usize>(
+    x: &OrbitLanes<B>,
+    b: f64,
+    forces: ForceModel,
+) -> [[f64; B]; 3] {
+    // One simple loop per quantity (each vectorises on its own).
+    let (r0, r1, r2v) = (&x[0], &x[1], &x[2]);
+    let r2: [f64; B] = std::array::from_fn(|i| r0[i] * r0[i] + r1[i] * r1[i] + r2v[i] * r2v[i]);
+    let rn: [f64; B] = r2.map(f64::sqrt);
+    let g: [f64; B] = std::array::from_fn(|i| -GM / (r2[i] * rn[i]));
+    let mut a: [[f64; B]; 3] = std::array::from_fn(|j| std::array::from_fn(|i| x[j][i] * g[i]));
+    if forces.j2 {
+        let z2: [f64; B] = std::array::from_fn(|i| r2v[i] * r2v[i] / r2[i]);
+        let f: [f64; B] =
+            std::array::from_fn(|i| -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2[i] * r2[i] * rn[i]));
+        for i in 0..B {
+            a[0][i] += f[i] * r0[i] * (1.0 - 5.0 * z2[i]);
+            a[1][i] += f[i] * r1[i] * (1.0 - 5.0 * z2[i]);
+            a[2][i] += f[i] * r2v[i] * (3.0 - 5.0 * z2[i]);
+        }
+    }
+    if forces.drag && b > 0.0 {
+        // the density lane by lane (table look-up and exp), then the drag term vectorised
+        let rho: [f64; B] = std::array::from_fn(|i| density(rn[i] - R_EARTH));
+        for i in 0..B {
+            let v0 = x[3][i] + OMEGA_EARTH * x[1][i];
+            let v1 = x[4][i] - OMEGA_EARTH * x[0][i];
+            let v2 = x[5][i];
+            let vn = (v0 * v0 + v1 * v1 + v2 * v2).sqrt();
+            let k = 0.5 * b * rho[i] * vn;
+            a[0][i] -= v0 * k;
+            a[1][i] -= v1 * k;
+            a[2][i] -= v2 * k;
+        }
+    }
+    a
+}
+
+/// The state derivative of every lane of `x` (velocity, then acceleration).
+#[inline(always)]
+fn derivative_lanes<const B: usize>(
+    x: &OrbitLanes<B>,
+    b: f64,
+    forces: ForceModel,
+) -> OrbitLanes<B> {
+    let [a0, a1, a2] = acceleration_lanes(x, b, forces);
+    [x[3], x[4], x[5], a0, a1, a2]
+}
+
+/// `x + k * h`, lane by lane.
+#[inline(always)]
+fn axpy_lanes<const B: usize>(x: &OrbitLanes<B>, k: &OrbitLanes<B>, h: f64) -> OrbitLanes<B> {
+    std::array::from_fn(|j| std::array::from_fn(|i| x[j][i] + k[j][i] * h))
+}
+
+/// [`rk4_step`] of every lane of `x`.
+#[inline(always)]
+pub fn rk4_step_lanes<const B: usize>(
+    x: &OrbitLanes<B>,
+    h: f64,
+    b: f64,
+    forces: ForceModel,
+) -> OrbitLanes<B> {
+    let k1 = derivative_lanes(x, b, forces);
+    let k2 = derivative_lanes(&axpy_lanes(x, &k1, 0.5 * h), b, forces);
+    let k3 = derivative_lanes(&axpy_lanes(x, &k2, 0.5 * h), b, forces);
+    let k4 = derivative_lanes(&axpy_lanes(x, &k3, h), b, forces);
+    let sixth = h / 6.0;
+    std::array::from_fn(|j| {
+        std::array::from_fn(|i| {
+            x[j][i] + (k1[j][i] + (k2[j][i] + k3[j][i]) * 2.0 + k4[j][i]) * sixth
+        })
+    })
+}
+
+/// [`propagate`] of every lane of `x`.
+#[inline(always)]
+pub fn propagate_lanes<const B: usize>(
+    x: &OrbitLanes<B>,
+    duration: f64,
+    max_substep: f64,
+    b: f64,
+    forces: ForceModel,
+) -> OrbitLanes<B> {
+    if duration <= 0.0 {
+        return *x;
+    }
+    let n = (duration / max_substep).ceil().max(1.0) as usize;
+    let h = duration / n as f64;
+    let mut y = *x;
+    for _ in 0..n {
+        y = rk4_step_lanes(&y, h, b, forces);
+    }
+    y
+}
+
 /// The ECI state of a circular orbit at altitude `alt_m` with inclination `inc`, right ascension of
 /// the ascending node `raan` and argument of latitude `u` (radians).
 pub fn circular_state(alt_m: f64, inc: f64, raan: f64, u: f64) -> OrbitState {

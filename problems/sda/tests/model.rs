@@ -481,3 +481,56 @@ fn closed_form_fixed_rollout_equals_the_simulated_rollout() {
         }
     }
 }
+
+/// The batched sigma-point propagation (`mean_transitions`, structure of arrays, dispatched to
+/// the widest vector unit) gives the bits of one `mean_transition` per state, at every vector
+/// level this CPU has, with and without drag and J2, for states spread over a wide band of
+/// altitudes (all density bands of LEO) and speeds.
+#[test]
+fn batched_mean_transitions_are_bit_identical_to_single_ones() {
+    use mdh_core::Vectorizer;
+    use mdh_core::rand::RngExt;
+    let mut rng = rng_from_seed(41);
+    for forces in [(true, true), (true, false), (false, true)] {
+        let mut p = SdaParams::default();
+        p.forces.j2 = forces.0;
+        p.forces.drag = forces.1;
+        for v in Vectorizer::available() {
+            for m in Sda::hypotheses(&p).unwrap() {
+                let m = m.with_vectorizer(v);
+                let s0 = m.initial_context();
+                let states: Vec<SdaState> = (0..16)
+                    .map(|_| {
+                        let mut s = s0.clone();
+                        let scale = rng.random_range(0.97..1.12);
+                        for j in 0..3 {
+                            s.x[j] *= scale;
+                            s.x[j + 3] *= rng.random_range(0.95..1.05);
+                        }
+                        s
+                    })
+                    .collect();
+                let a = SdaAction::Nominal;
+                let eight: [&SdaState; 8] = std::array::from_fn(|i| &states[i]);
+                let four: [&SdaState; 4] = std::array::from_fn(|i| &states[8 + i]);
+                let got: Vec<SdaState> = m
+                    .mean_transitions(eight, &a)
+                    .into_iter()
+                    .chain(m.mean_transitions(four, &a))
+                    .collect();
+                for (g, s) in got.iter().zip(&states) {
+                    let want = m.mean_transition(s, &a);
+                    assert_eq!(g.t, want.t);
+                    for j in 0..6 {
+                        assert_eq!(
+                            g.x[j].to_bits(),
+                            want.x[j].to_bits(),
+                            "{} {forces:?} coordinate {j}",
+                            v.name()
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

@@ -2,7 +2,7 @@
 //! detection reward.
 
 use crate::params::{NoiseRule, VdpTrackParams, validate_mu};
-use mdh_core::{Actions, Error, FactoredPomdp, ObservationModel, Pomdp};
+use mdh_core::{Actions, Error, FactoredPomdp, ObservationModel, Pomdp, Vectorizer};
 use nalgebra::Vector2;
 use rand::{Rng, RngExt};
 use rand_distr::StandardNormal;
@@ -131,6 +131,7 @@ impl Rk4 {
 
 /// The positions of a batch of `B` joint states as coordinate arrays: `x[k][i]`, `y[k][i]` are the
 /// coordinates of object `k` in state `i`.
+#[derive(Clone, Copy)]
 struct Lanes<const B: usize> {
     x: [[f64; B]; OBJECTS],
     y: [[f64; B]; OBJECTS],
@@ -210,6 +211,8 @@ pub struct VdpTrack {
     inv_var: [f64; 2],
     /// One RK4 stepper per object.
     rk4: [Rk4; OBJECTS],
+    /// The vector level the batched paths run at (`MDH_SIMD`; never changes a result).
+    simd: Vectorizer,
 }
 
 impl VdpTrack {
@@ -223,6 +226,7 @@ impl VdpTrack {
             ln_norm: stds.map(|s| -s.ln() - LN_SQRT_2PI),
             inv_var: stds.map(|s| 1.0 / (s * s)),
             rk4: params.mu.map(|mu| Rk4::new(mu, params.dt)),
+            simd: Vectorizer::from_env()?,
             params,
         })
     }
@@ -247,6 +251,13 @@ impl VdpTrack {
                 Self::new(p)
             })
             .collect()
+    }
+
+    /// The same model with its batched paths run at vector level `simd` instead of `MDH_SIMD`'s
+    /// (the results are the same bits; for tests and measurements).
+    pub fn with_vectorizer(mut self, simd: Vectorizer) -> Self {
+        self.simd = simd;
+        self
     }
 
     /// The parameters.
@@ -411,12 +422,21 @@ impl Pomdp for VdpTrack {
         if self.params.noise_rule == NoiseRule::PerSubstep {
             return s.map(|s| self.transition(s, a, rng));
         }
+        // The closure owns copies of the steppers and the lanes (values, not references), so the
+        // compiler knows that the stores to the lanes alias nothing and keeps them in registers.
+        let (rk4s, substeps) = (self.rk4, self.params.substeps);
         let mut lanes = Lanes::gather(&s);
-        for _ in 0..self.params.substeps {
-            for ((rk4, x), y) in self.rk4.iter().zip(&mut lanes.x).zip(&mut lanes.y) {
-                rk4.step_lanes(x, y);
-            }
-        }
+        lanes = self.simd.run(
+            #[inline(always)]
+            move || {
+                for _ in 0..substeps {
+                    for ((rk4, x), y) in rk4s.iter().zip(&mut lanes.x).zip(&mut lanes.y) {
+                        rk4.step_lanes(x, y);
+                    }
+                }
+                lanes
+            },
+        );
         let sigma = self.params.process_noise_std;
         std::array::from_fn(|i| {
             let pos = std::array::from_fn(|k| {
@@ -527,17 +547,23 @@ impl FactoredPomdp for VdpTrack {
         if self.params.noise_rule == NoiseRule::PerSubstep {
             return s.map(|s_k| self.factor_transition(k, s_k, a, rng));
         }
-        // The particles' steps one after another (the compiler interleaves and vectorises this
-        // loop well as it is: coordinate arrays, as in the joint `transitions`, measured slower).
-        let rk4 = &self.rk4[k];
-        let mut pos = s.map(|s_k| s_k.pos);
-        for _ in 0..self.params.substeps {
-            for p in &mut pos {
-                *p = rk4.step(p);
-            }
-        }
+        // The batch as coordinate arrays, stepped in lock-step at the dispatched vector level.
+        // (values moved into the closure, as in the joint `transitions`)
+        let (rk4, substeps) = (self.rk4[k], self.params.substeps);
+        let x: [f64; B] = std::array::from_fn(|i| s[i].pos.x);
+        let y: [f64; B] = std::array::from_fn(|i| s[i].pos.y);
+        let (x, y) = self.simd.run(
+            #[inline(always)]
+            move || {
+                let (mut x, mut y) = (x, y);
+                for _ in 0..substeps {
+                    rk4.step_lanes(&mut x, &mut y);
+                }
+                (x, y)
+            },
+        );
         std::array::from_fn(|i| VdpObject {
-            pos: pos[i] + self.noise(rng),
+            pos: Vector2::new(x[i], y[i]) + self.noise(rng),
             t: s[i].t + 1,
         })
     }
@@ -578,8 +604,8 @@ impl FactoredPomdp for VdpTrack {
 
 #[cfg(test)]
 mod tests {
-    //! Bit-identity of the batched (structure-of-arrays) paths with a verbatim copy of the
-    //! per-particle code they replaced.
+    //! Bit-identity of the batched (structure-of-arrays) paths, at every vector level the CPU has,
+    //! with a verbatim copy of the per-particle code they replaced.
     use super::*;
     use mdh_core::rng_from_seed;
 
@@ -673,7 +699,13 @@ mod tests {
             per_substep,
         ]
         .into_iter()
-        .map(|p| VdpTrack::new(p).unwrap())
+        .flat_map(|p| {
+            // every vector level this CPU has: each must give the scalar code's bits
+            let m = VdpTrack::new(p).unwrap();
+            Vectorizer::available()
+                .into_iter()
+                .map(move |v| m.clone().with_vectorizer(v))
+        })
         .collect()
     }
 
