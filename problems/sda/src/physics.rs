@@ -157,16 +157,22 @@ pub fn propagate(
     b: f64,
     forces: ForceModel,
 ) -> OrbitState {
-    if duration <= 0.0 {
-        return *x;
-    }
-    let n = (duration / max_substep).ceil().max(1.0) as usize;
-    let h = duration / n as f64;
+    let (n, h) = substeps(duration, max_substep);
     let mut y = *x;
     for _ in 0..n {
         y = rk4_step(&y, h, b, forces);
     }
     y
+}
+
+/// The equal RK4 substeps of [`propagate`]: their number and length (none for `duration <= 0`).
+#[inline(always)]
+fn substeps(duration: f64, max_substep: f64) -> (usize, f64) {
+    if duration <= 0.0 {
+        return (0, 0.0);
+    }
+    let n = (duration / max_substep).ceil().max(1.0) as usize;
+    (n, duration / n as f64)
 }
 
 /// `B` ECI states as coordinate arrays (structure of arrays): `x[j][i]` is coordinate `j` of state
@@ -262,11 +268,7 @@ pub fn propagate_lanes<const B: usize>(
     b: f64,
     forces: ForceModel,
 ) -> OrbitLanes<B> {
-    if duration <= 0.0 {
-        return *x;
-    }
-    let n = (duration / max_substep).ceil().max(1.0) as usize;
-    let h = duration / n as f64;
+    let (n, h) = substeps(duration, max_substep);
     let mut y = *x;
     for _ in 0..n {
         y = rk4_step_lanes(&y, h, b, forces);
