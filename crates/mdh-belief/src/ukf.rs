@@ -376,16 +376,8 @@ trait Core<const N: usize, const M: usize> {
         a: &Self::A,
         o: Option<&Self::O>,
     ) -> (SVector<f64, N>, Self::Ctx, SMatrix<f64, N, N>, f64);
-    /// Another sigma point through the transition: `f(x)` and the belief reward.
-    fn point(
-        &self,
-        c: &Self::Ctx,
-        x: &SVector<f64, N>,
-        a: &Self::A,
-        o: Option<&Self::O>,
-    ) -> (SVector<f64, N>, f64);
-    /// [`point`](Self::point) of every sigma point in `xs`, into `ys` and `rs` (one call per point
-    /// by default; a view may batch them, with the same results).
+    /// Every other sigma point of `xs` through the transition: `f(x)` into `ys`, the belief
+    /// reward into `rs` (0 without an observation).
     fn points(
         &self,
         c: &Self::Ctx,
@@ -394,11 +386,7 @@ trait Core<const N: usize, const M: usize> {
         o: Option<&Self::O>,
         ys: &mut [SVector<f64, N>],
         rs: &mut [f64],
-    ) {
-        for ((x, y), r) in xs.iter().zip(ys).zip(rs) {
-            (*y, *r) = self.point(c, x, a, o);
-        }
-    }
+    );
     fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N>;
     fn residual_x(&self, x: &SVector<f64, N>, x_hat: &SVector<f64, N>) -> SVector<f64, N>;
     fn z_count(&self, a: &Self::A, o: &Self::O) -> usize;
@@ -437,19 +425,6 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Core<N, M> for Pomd
         let next0 = m.mean_transition(&s0, a);
         let r = o.map_or(0.0, |_| m.reward(&s0, a, &next0));
         (m.state_vector(&next0), next0, m.process_noise(&s0, a), r)
-    }
-    fn point(
-        &self,
-        c: &P::State,
-        x: &SVector<f64, N>,
-        a: &P::Action,
-        o: Option<&P::Observation>,
-    ) -> (SVector<f64, N>, f64) {
-        let m = self.0;
-        let s = m.with_state_vector(c, x);
-        let sp = m.mean_transition(&s, a);
-        let r = o.map_or(0.0, |_| m.reward(&s, a, &sp));
-        (m.state_vector(&sp), r)
     }
     /// Through [`GaussianModel::mean_transitions`], 8 points at a time, then 4, then one.
     fn points(
@@ -550,14 +525,18 @@ impl<P: KalmanModel<N, M>, const N: usize, const M: usize> Core<N, M> for Filter
         let m = self.0;
         (m.fx(c, x, a), m.next_context(c, x, a), m.q(c, x, a), 0.0)
     }
-    fn point(
+    fn points(
         &self,
         c: &P::Context,
-        x: &SVector<f64, N>,
+        xs: &[SVector<f64, N>],
         a: &P::Action,
         _: Option<&P::Observation>,
-    ) -> (SVector<f64, N>, f64) {
-        (self.0.fx(c, x, a), 0.0)
+        ys: &mut [SVector<f64, N>],
+        rs: &mut [f64],
+    ) {
+        for ((x, y), r) in xs.iter().zip(ys).zip(rs) {
+            (*y, *r) = (self.0.fx(c, x, a), 0.0);
+        }
     }
     fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N> {
         self.0.x_mean(points, w)
