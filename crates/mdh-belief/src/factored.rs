@@ -58,13 +58,28 @@ impl<F> FactoredBelief<F> {
     }
 }
 
-/// [`FactoredPomdp::factor_transitions`] of factor `k` with action `a`, for [`propagate`].
-struct FactorTransitions<'a, P: FactoredPomdp>(&'a P, usize, &'a P::Action);
+/// [`FactoredPomdp::factor_transitions`] of factor `k` with action `a`, scored against
+/// observation `o` with factor `k`'s likelihood and reward terms, for [`propagate`].
+struct FactorTransitions<'a, P: FactoredPomdp>(&'a P, usize, &'a P::Action, &'a P::Observation);
 
 impl<P: FactoredPomdp, R: Rng + ?Sized> BatchStep<P::Factor, R> for FactorTransitions<'_, P> {
     #[inline]
     fn many<const B: usize>(&mut self, s: [&P::Factor; B], rng: &mut R) -> [P::Factor; B] {
         self.0.factor_transitions(self.1, s, self.2, rng)
+    }
+
+    #[inline]
+    fn scores<const B: usize>(
+        &self,
+        s: [&P::Factor; B],
+        next: &[P::Factor; B],
+    ) -> ([f64; B], [f64; B]) {
+        let Self(m, k, a, o) = *self;
+        let ll = m.factor_log_likelihoods(k, s, a, next, o);
+        (
+            ll,
+            std::array::from_fn(|i| m.factor_reward(k, s[i], a, &next[i])),
+        )
     }
 }
 
@@ -221,19 +236,7 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
         for (k, bk) in b.factors.iter().enumerate() {
             let resampled = select_ancestors(&self.config, bk, rng, &mut ancestors)?;
             let mut out = Propagated::new(bk.len(), resampled);
-            propagate(
-                bk,
-                &ancestors,
-                rng,
-                &mut out,
-                FactorTransitions(m, k, a),
-                |s, sp| {
-                    (
-                        m.factor_log_likelihood(k, s, a, sp, o),
-                        m.factor_reward(k, s, a, sp),
-                    )
-                },
-            );
+            propagate(bk, &ancestors, rng, &mut out, FactorTransitions(m, k, a, o));
             let up = out.finish(bk)?;
             log_marginal_likelihood += up.log_marginal_likelihood;
             expected_reward += up.expected_reward;
@@ -335,8 +338,9 @@ impl<P: FactoredPomdp> Updater for FactoredParticleFilter<P> {
     /// [`FactoredPomdp::factor_is_terminal`] marks terminal.
     fn is_terminal(&self, b: &Self::Belief) -> bool {
         let m = &self.model;
-        b.factors.iter().enumerate().any(|(k, p)| {
-            p.expectation(|s| if m.factor_is_terminal(k, s) { 1.0 } else { 0.0 }) >= 0.5
-        })
+        b.factors
+            .iter()
+            .enumerate()
+            .any(|(k, p)| p.at_least_half(|s| m.factor_is_terminal(k, s)))
     }
 }

@@ -307,6 +307,18 @@ impl<S> ParticleBelief<S> {
             .sum()
     }
 
+    /// Whether at least half of the mass is on particles for which `pred` holds:
+    /// `expectation(1[pred]) >= 0.5` (the default [`Updater::is_terminal`] rule), with the same
+    /// answer in every case. When no particle satisfies `pred` (a belief that is not terminal, the
+    /// common case in a tree search) the weighted sum is exactly 0, so a scan of `pred` decides
+    /// without the chain of additions.
+    pub fn at_least_half<F: FnMut(&S) -> bool>(&self, mut pred: F) -> bool {
+        if !self.particles.iter().any(&mut pred) {
+            return false;
+        }
+        self.expectation(|s| if pred(s) { 1.0 } else { 0.0 }) >= 0.5
+    }
+
     /// Weighted mean `m = sum_j w_j f(s_j)` and covariance `sum_j w_j (f(s_j) - m)(f(s_j) - m)^T`
     /// (the weighted maximum-likelihood covariance, not the unbiased one) of a feature `f` of the
     /// state. Two passes over the particles, so `f` is called twice per particle; no allocation.
@@ -423,12 +435,7 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
         let mut ancestors = Vec::new();
         let resampled = select_ancestors(&self.config, b, rng, &mut ancestors)?;
         let mut out = Propagated::new(b.len(), resampled);
-        propagate(b, &ancestors, rng, &mut out, Transitions(m, a), |s, sp| {
-            (
-                m.observation_log_likelihood(s, a, sp, o),
-                m.reward(s, a, sp),
-            )
-        });
+        propagate(b, &ancestors, rng, &mut out, Transitions(m, a, o));
         out.finish(b)
     }
 
@@ -443,6 +450,12 @@ impl<P: ObservationModel> Updater for ParticleFilter<P> {
 
     fn expectation<F: FnMut(&StateOf<Self>) -> f64>(&self, b: &Self::Belief, f: F) -> f64 {
         b.expectation(f)
+    }
+
+    /// The default rule (at least half the mass on terminal states), through
+    /// [`ParticleBelief::at_least_half`].
+    fn is_terminal(&self, b: &Self::Belief) -> bool {
+        b.at_least_half(|s| self.model.is_terminal(s))
     }
 }
 
@@ -484,14 +497,7 @@ impl<P: ParticleModel> Filter for ParticleFilter<P> {
         }
         let ancestors: Vec<usize> = (0..b.len()).collect();
         let mut out = Propagated::new(b.len(), false);
-        propagate(
-            b,
-            &ancestors,
-            rng,
-            &mut out,
-            SampleTransitions(m, a),
-            |_, _| (0.0, 0.0),
-        );
+        propagate(b, &ancestors, rng, &mut out, SampleTransitions(m, a, None));
         Ok(ParticleBelief {
             particles: out.particles,
             weights: b.weights.clone(),
@@ -517,8 +523,7 @@ impl<P: ParticleModel> Filter for ParticleFilter<P> {
             &ancestors,
             rng,
             &mut out,
-            SampleTransitions(m, a),
-            |s, sp| (m.log_likelihood(s, a, sp, o), 0.0),
+            SampleTransitions(m, a, Some(o)),
         );
         let up = out.finish(b)?;
         Ok(FilterStep {
@@ -546,78 +551,104 @@ pub(crate) const WIDE: usize = 32;
 /// See [`WIDE`].
 pub(crate) const BATCH: usize = 8;
 
-/// A transition drawn for a batch of any size `B`: what [`propagate`] calls, one implementation
-/// per batched model method.
+/// One SIR step for a batch of any size `B`: what [`propagate`] calls, one implementation per
+/// pair of batched model methods (transitions, log-likelihoods).
 pub(crate) trait BatchStep<S, R: ?Sized> {
     /// The next states of the batch `s`, in order.
     fn many<const B: usize>(&mut self, s: [&S; B], rng: &mut R) -> [S; B];
+
+    /// `ln p(o | s_i, a, s'_i)` and the belief reward of each transition `s_i -> s'_i` of the
+    /// batch, as two arrays.
+    fn scores<const B: usize>(&self, s: [&S; B], next: &[S; B]) -> ([f64; B], [f64; B]);
 }
 
-/// [`Pomdp::transitions`](mdh_core::Pomdp::transitions) with action `a`.
-struct Transitions<'a, P: ObservationModel>(&'a P, &'a P::Action);
+/// [`Pomdp::transitions`](mdh_core::Pomdp::transitions) with action `a`, scored against
+/// observation `o` with the reward [`Pomdp::reward`](mdh_core::Pomdp::reward).
+struct Transitions<'a, P: ObservationModel>(&'a P, &'a P::Action, &'a P::Observation);
 
 impl<P: ObservationModel, R: Rng + ?Sized> BatchStep<P::State, R> for Transitions<'_, P> {
     #[inline]
     fn many<const B: usize>(&mut self, s: [&P::State; B], rng: &mut R) -> [P::State; B] {
         self.0.transitions(s, self.1, rng)
     }
+
+    #[inline]
+    fn scores<const B: usize>(
+        &self,
+        s: [&P::State; B],
+        next: &[P::State; B],
+    ) -> ([f64; B], [f64; B]) {
+        let Self(m, a, o) = *self;
+        let ll = m.observation_log_likelihoods(s, a, next, o);
+        (ll, std::array::from_fn(|i| m.reward(s[i], a, &next[i])))
+    }
 }
 
-/// [`ParticleModel::sample_transitions`] with action `a`.
-struct SampleTransitions<'a, P: ParticleModel>(&'a P, &'a P::Action);
+/// [`ParticleModel::sample_transitions`] with action `a`, scored against observation `o` (no
+/// reward; every score 0 when there is no observation, for a prediction).
+struct SampleTransitions<'a, P: ParticleModel>(&'a P, &'a P::Action, Option<&'a P::Observation>);
 
 impl<P: ParticleModel, R: Rng + ?Sized> BatchStep<P::State, R> for SampleTransitions<'_, P> {
     #[inline]
     fn many<const B: usize>(&mut self, s: [&P::State; B], rng: &mut R) -> [P::State; B] {
         self.0.sample_transitions(s, self.1, rng)
     }
+
+    #[inline]
+    fn scores<const B: usize>(
+        &self,
+        s: [&P::State; B],
+        next: &[P::State; B],
+    ) -> ([f64; B], [f64; B]) {
+        let ll = match self.2 {
+            Some(o) => self.0.log_likelihoods(s, self.1, next, o),
+            None => [0.0; B],
+        };
+        (ll, [0.0; B])
+    }
 }
 
 /// Phase 2 of an SIR update (the algorithm of the module documentation), shared by the joint and
 /// the factored filter: propagates the prior particles of `b` named by `ancestors`, in order, in
-/// batches of [`WIDE`], then [`BATCH`], then one, and records each new particle with
-/// `score(s, s') = (ln p(o | s, a, s'), belief reward)`.
-pub(crate) fn propagate<S, R, T, G>(
+/// batches of [`WIDE`], then [`BATCH`], then one, and records each new particle with its
+/// [`BatchStep::scores`] `(ln p(o | s, a, s'), belief reward)`.
+pub(crate) fn propagate<S, R, T>(
     b: &ParticleBelief<S>,
     ancestors: &[usize],
     rng: &mut R,
     out: &mut Propagated<S>,
     mut step: T,
-    mut score: G,
 ) where
+    S: Clone,
     R: Rng + ?Sized,
     T: BatchStep<S, R>,
-    G: FnMut(&S, &S) -> (f64, f64),
 {
-    let rest = propagate_batches::<WIDE, _, _, _, _>(b, ancestors, rng, out, &mut step, &mut score);
-    let rest = propagate_batches::<BATCH, _, _, _, _>(b, rest, rng, out, &mut step, &mut score);
-    propagate_batches::<1, _, _, _, _>(b, rest, rng, out, &mut step, &mut score);
+    let rest = propagate_batches::<WIDE, _, _, _>(b, ancestors, rng, out, &mut step);
+    let rest = propagate_batches::<BATCH, _, _, _>(b, rest, rng, out, &mut step);
+    propagate_batches::<1, _, _, _>(b, rest, rng, out, &mut step);
 }
 
 /// [`propagate`] for as many batches of `B` as `ancestors` holds; returns the ancestors left.
 #[inline]
-fn propagate_batches<'a, const B: usize, S, R, T, G>(
+fn propagate_batches<'a, const B: usize, S, R, T>(
     b: &ParticleBelief<S>,
     ancestors: &'a [usize],
     rng: &mut R,
     out: &mut Propagated<S>,
     step: &mut T,
-    score: &mut G,
 ) -> &'a [usize]
 where
+    S: Clone,
     R: Rng + ?Sized,
     T: BatchStep<S, R>,
-    G: FnMut(&S, &S) -> (f64, f64),
 {
     let parts = &b.particles;
     let mut batches = ancestors.chunks_exact(B);
     for batch in &mut batches {
         let prior: [&S; B] = std::array::from_fn(|i| &parts[batch[i]]);
         let next = step.many(prior, rng);
-        for ((sp, s), &j) in next.into_iter().zip(prior).zip(batch) {
-            let (l, r) = score(s, &sp);
-            out.push(b, j, sp, l, r);
-        }
+        let (ll, r) = step.scores(prior, &next);
+        out.push(b, batch, &next, ll, r);
     }
     batches.remainder()
 }
@@ -663,7 +694,7 @@ pub(crate) fn select_ancestors<S, R: Rng + ?Sized>(
 }
 
 /// Phase 2 of an SIR update: the propagated particles, their log-likelihoods and the running
-/// expected reward, filled in ancestor order by [`push`](Self::push).
+/// expected reward, filled in ancestor order, a batch at a time, by [`push`](Self::push).
 pub(crate) struct Propagated<S> {
     resampled: bool,
     inv_n: f64,
@@ -688,25 +719,39 @@ impl<S> Propagated<S> {
         }
     }
 
-    /// Records the next particle `sp`, propagated from ancestor `k` of `b`, with its
-    /// log-likelihood `l` and belief reward `r`.
+    /// Records the next particles `next[i]`, propagated from ancestors `ancestors[i]` of `b`,
+    /// with their log-likelihoods `ll[i]` and belief rewards `r[i]`. The running sums are kept
+    /// in registers for the batch and added to in particle order, as one particle at a time would.
     #[inline]
-    pub(crate) fn push(&mut self, b: &ParticleBelief<S>, k: usize, sp: S, l: f64, r: f64) {
-        let w = if self.resampled {
-            self.inv_n
-        } else {
-            b.weights[k]
-        };
-        self.expected_reward += w * r;
-        // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
-        let l = if l.is_finite() && w > 0.0 {
-            l
-        } else {
-            f64::NEG_INFINITY
-        };
-        self.max_ll = self.max_ll.max(l);
-        self.ll.push(l);
-        self.particles.push(sp);
+    pub(crate) fn push<const B: usize>(
+        &mut self,
+        b: &ParticleBelief<S>,
+        ancestors: &[usize],
+        next: &[S; B],
+        mut ll: [f64; B],
+        r: [f64; B],
+    ) where
+        S: Clone,
+    {
+        let (mut expected_reward, mut max_ll) = (self.expected_reward, self.max_ll);
+        for ((l, r), &k) in ll.iter_mut().zip(r).zip(ancestors) {
+            let w = if self.resampled {
+                self.inv_n
+            } else {
+                b.weights[k]
+            };
+            expected_reward += w * r;
+            // NaN and +inf (forbidden by the ObservationModel contract) count as zero weight.
+            if !(l.is_finite() && w > 0.0) {
+                *l = f64::NEG_INFINITY;
+            }
+            max_ll = max_ll.max(*l);
+        }
+        (self.expected_reward, self.max_ll) = (expected_reward, max_ll);
+        self.ll.extend_from_slice(&ll);
+        // Copied from the batch in place (moving the array through an iterator would copy it
+        // whole first).
+        self.particles.extend_from_slice(next);
     }
 
     /// Phase 3: weighting, the marginal likelihood and the depletion rule (module documentation).
@@ -843,5 +888,31 @@ mod tests {
             let e = ParticleBelief::from_weighted(vec![0, 1], w).unwrap_err();
             assert!(matches!(e, Error::InvalidParameter { ref field, .. } if field == "weights"));
         }
+    }
+    /// `at_least_half` gives the default terminal rule's answer (`expectation >= 0.5`) for
+    /// beliefs where no, some, most and all particles satisfy the predicate, zero weights
+    /// included.
+    #[test]
+    fn at_least_half_is_the_expectation_rule() {
+        use rand::RngExt;
+        let mut rng = mdh_core::rng_from_seed(3);
+        let mut seen = [0usize; 2];
+        for case in 0..400 {
+            let n = 1 + case % 17;
+            let states: Vec<u32> = (0..n).map(|_| rng.random_range(0..10)).collect();
+            // every fifth weight 0 (a weight vector of zeros only is refused and skipped)
+            let weights: Vec<f64> = (0..n)
+                .map(|j| if j % 5 == 4 { 0.0 } else { rng.random::<f64>() })
+                .collect();
+            let Ok(b) = ParticleBelief::from_weighted(states, weights) else {
+                continue;
+            };
+            let cut = (case % 11) as u32;
+            let pred = |s: &u32| *s < cut;
+            let want = b.expectation(|s| if pred(s) { 1.0 } else { 0.0 }) >= 0.5;
+            assert_eq!(b.at_least_half(pred), want);
+            seen[usize::from(want)] += 1;
+        }
+        assert!(seen[0] > 50 && seen[1] > 50, "{seen:?}");
     }
 }

@@ -94,6 +94,19 @@ pub trait ParticleModel {
         next_state: &Self::State,
         o: &Self::Observation,
     ) -> f64;
+
+    /// `ln p(o | s_i, a, s'_i)` for a batch of `B` transitions, as `B` calls of
+    /// [`log_likelihood`](Self::log_likelihood) would give (the default); an override must return
+    /// the same values bit for bit.
+    fn log_likelihoods<const B: usize>(
+        &self,
+        s: [&Self::State; B],
+        a: &Self::Action,
+        next_states: &[Self::State; B],
+        o: &Self::Observation,
+    ) -> [f64; B] {
+        std::array::from_fn(|i| self.log_likelihood(s[i], a, &next_states[i], o))
+    }
 }
 
 impl<P: ObservationModel> ParticleModel for P {
@@ -131,6 +144,16 @@ impl<P: ObservationModel> ParticleModel for P {
         o: &Self::Observation,
     ) -> f64 {
         self.observation_log_likelihood(s, a, next_state, o)
+    }
+
+    fn log_likelihoods<const B: usize>(
+        &self,
+        s: [&Self::State; B],
+        a: &Self::Action,
+        next_states: &[Self::State; B],
+        o: &Self::Observation,
+    ) -> [f64; B] {
+        self.observation_log_likelihoods(s, a, next_states, o)
     }
 }
 

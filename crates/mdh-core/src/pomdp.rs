@@ -183,6 +183,21 @@ pub trait ObservationModel: Pomdp {
         next_state: &Self::State,
         o: &Self::Observation,
     ) -> f64;
+
+    /// `ln p(o | s_i, a, s'_i)` for a batch of `B` transitions, in order, as `B` calls of
+    /// [`observation_log_likelihood`](Self::observation_log_likelihood) would give (which is the
+    /// default). Particle filters weight each batch they propagate through this method, so a
+    /// problem may override it to compute the batch in lock-step; it must then return the same
+    /// values bit for bit, so that results do not depend on the batching.
+    fn observation_log_likelihoods<const B: usize>(
+        &self,
+        s: [&Self::State; B],
+        a: &Self::Action,
+        next_states: &[Self::State; B],
+        o: &Self::Observation,
+    ) -> [f64; B] {
+        std::array::from_fn(|i| self.observation_log_likelihood(s[i], a, &next_states[i], o))
+    }
 }
 
 /// The Gaussian (Kalman-type) view of a POMDP: a filtered part `x in R^N` of the state with
@@ -349,6 +364,20 @@ pub trait FactoredPomdp: Pomdp {
         next_k: &Self::Factor,
         o: &Self::Observation,
     ) -> f64;
+
+    /// Factor `k`'s terms of `ln p(o | s, a, s')` for a batch of `B` particles, in order, as `B`
+    /// calls of [`factor_log_likelihood`](Self::factor_log_likelihood) would give (which is the
+    /// default); an override must return the same values bit for bit.
+    fn factor_log_likelihoods<const B: usize>(
+        &self,
+        k: usize,
+        s: [&Self::Factor; B],
+        a: &Self::Action,
+        next: &[Self::Factor; B],
+        o: &Self::Observation,
+    ) -> [f64; B] {
+        std::array::from_fn(|i| self.factor_log_likelihood(k, s[i], a, &next[i], o))
+    }
 
     /// Factor `k`'s term of [`Pomdp::reward`]:
     /// `reward(s, a, s') = sum_k factor_reward(k, s_k, a, s'_k)`.

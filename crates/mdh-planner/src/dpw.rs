@@ -151,12 +151,16 @@ impl<M: Mdp + ?Sized> ActionGenerator<M> for SampleAction {
 }
 
 /// The statistics part of the arena (states are kept apart so that they can be borrowed while
-/// the statistics are updated): the shared arena plus each state node's reward. State node 0 is
-/// the root.
+/// the statistics are updated): the shared arena plus each state node's reward and whether its
+/// state is terminal. State node 0 is the root.
 #[derive(Debug, Clone)]
 struct Tree<A> {
     arena: Arena<A>,
     s_reward: Vec<f64>,
+    /// `Mdp::is_terminal` of each node's state, evaluated once, when the node is made (its state
+    /// is then in cache; a belief MDP's test reads every particle, and a search revisits a node
+    /// many times), and for the root at the start of each search.
+    s_terminal: Vec<bool>,
 }
 
 impl<A> Default for Tree<A> {
@@ -164,6 +168,7 @@ impl<A> Default for Tree<A> {
         Self {
             arena: Arena::default(),
             s_reward: Vec::new(),
+            s_terminal: Vec::new(),
         }
     }
 }
@@ -172,11 +177,13 @@ impl<A> Tree<A> {
     fn clear(&mut self) {
         self.arena.clear();
         self.s_reward.clear();
+        self.s_terminal.clear();
     }
 
     fn reserve(&mut self, states: usize, actions: usize) {
-        self.s_reward
-            .reserve(states.saturating_sub(self.s_reward.len()));
+        let more = states.saturating_sub(self.s_reward.len());
+        self.s_reward.reserve(more);
+        self.s_terminal.reserve(more);
         self.arena.reserve(states, actions);
     }
 
@@ -184,9 +191,11 @@ impl<A> Tree<A> {
         self.s_reward.len()
     }
 
-    /// A new state node reached with reward `reward` (not yet linked to a parent).
-    fn push_state(&mut self, reward: f64) -> u32 {
+    /// A new state node reached with reward `reward`, terminal or not (not yet linked to a
+    /// parent).
+    fn push_state(&mut self, reward: f64, terminal: bool) -> u32 {
         self.s_reward.push(reward);
+        self.s_terminal.push(terminal);
         self.arena.push_state()
     }
 }
@@ -380,7 +389,7 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
         t.clear();
         states.clear();
         let old = &self.tree;
-        let root = t.push_state(0.0);
+        let root = t.push_state(0.0, false);
         states.push(None);
         let mut stack = vec![(new_root, root)];
         while let Some((os, ns)) = stack.pop() {
@@ -396,7 +405,7 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
                 );
                 let mut c = old.arena.a_first_child[ai];
                 while c != NONE {
-                    let nc = t.push_state(old.s_reward[c as usize]);
+                    let nc = t.push_state(old.s_reward[c as usize], old.s_terminal[c as usize]);
                     states.push(self.states[c as usize].take());
                     t.arena.link_child(na, nc);
                     stack.push((c, nc));
@@ -471,11 +480,8 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
     ) -> Result<f64> {
         self.depth_reached = self.depth_reached.max(level);
         let si = snode as usize;
-        {
-            let s = self.state(root, snode)?;
-            if d == 0 || self.mdp.is_terminal(s) {
-                return Ok(0.0);
-            }
+        if d == 0 || self.tree.s_terminal[si] {
+            return Ok(0.0);
         }
         self.expand_actions(root, snode, level, rng);
         let anode = self.select(snode, rng)?;
@@ -495,13 +501,14 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
                 self.mdp.step(s, &self.tree.arena.a_action[ai], rng)?
             };
             check_reward(r)?;
-            let v = if d <= 1 || self.mdp.is_terminal(&sp) {
+            let terminal = self.mdp.is_terminal(&sp);
+            let v = if d <= 1 || terminal {
                 0.0
             } else {
                 self.estimate.estimate(&self.mdp, &sp, d - 1, rng)?
             };
             check_value(v)?;
-            let child = self.tree.push_state(r);
+            let child = self.tree.push_state(r, terminal);
             self.states.push(Some(sp));
             self.tree.arena.link_child(anode, child);
             self.depth_reached = self.depth_reached.max(level + 1);
@@ -548,10 +555,11 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G
         if !self.kept {
             self.tree.clear();
             self.states.clear();
-            self.tree.push_state(0.0);
+            self.tree.push_state(0.0, false);
             self.states.push(None);
         }
         self.kept = false;
+        self.tree.s_terminal[0] = self.mdp.is_terminal(b);
         // Preallocate for the query budget (capped: a time-limited search may set a huge budget;
         // the arena keeps its capacity between calls, so later searches do not reallocate).
         let q = (self.config.tree_queries as usize).min(crate::MAX_RESERVE);

@@ -309,25 +309,65 @@ impl VdpTrack {
     /// after the move (what both the joint and the factored likelihood evaluate).
     #[inline]
     fn position_log_likelihood(&self, a: usize, p: &Vector2<f64>, o: &VdpObservation) -> f64 {
-        let d = p.norm();
-        // One test for the whole observation (any non-finite reading gives -inf, wherever it is).
-        if !(d.is_finite() && o.ranges.iter().all(|r| r.is_finite())) {
-            return f64::NEG_INFINITY;
-        }
-        let active = if o.detected { active_beam(p) } else { BEAMS };
-        let mut ll = self.ln_detect[a][usize::from(!o.detected)];
-        // The terms are added in beam order (the same sum, bit for bit, as before); the beam's
-        // constants are selected, not branched on.
-        for (k, &r) in o.ranges.iter().enumerate() {
-            let (ln_norm, inv_var) = if k == active {
-                (self.ln_norm[0], self.inv_var[0])
-            } else {
-                (self.ln_norm[1], self.inv_var[1])
-            };
-            let e = r - d;
-            ll += ln_norm - 0.5 * e * e * inv_var;
-        }
+        let [ll] = self.position_log_likelihoods(a, [p.x], [p.y], o);
         ll
+    }
+
+    /// [`position_log_likelihood`](Self::position_log_likelihood) of a batch of positions given
+    /// as coordinate arrays, computed in lock-step at the dispatched vector level: each lane does
+    /// the scalar rule's operations in the scalar rule's order, so every value is the same, bit
+    /// for bit, whatever the batch size or the vector level.
+    #[inline]
+    fn position_log_likelihoods<const B: usize>(
+        &self,
+        a: usize,
+        x: [f64; B],
+        y: [f64; B],
+        o: &VdpObservation,
+    ) -> [f64; B] {
+        // One test for the whole observation (any non-finite reading gives -inf, wherever it is).
+        if !o.ranges.iter().all(|r| r.is_finite()) {
+            return [f64::NEG_INFINITY; B];
+        }
+        // The sector tests are integer selects (see `active_beam`); the beam terms below select
+        // each lane's constants by comparing with its active beam.
+        let active: [u64; B] = std::array::from_fn(|i| {
+            if o.detected {
+                active_beam(&Vector2::new(x[i], y[i])) as u64
+            } else {
+                BEAMS as u64
+            }
+        });
+        let ll0 = self.ln_detect[a][usize::from(!o.detected)];
+        let (ranges, ln_norm, inv_var) = (o.ranges, self.ln_norm, self.inv_var);
+        // Values moved into the closure, as in `transitions`.
+        self.simd.run(
+            #[inline(always)]
+            move || {
+                // |p| as `Vector2::norm` computes it: sqrt(x x + y y).
+                let d: [f64; B] = std::array::from_fn(|i| (x[i] * x[i] + y[i] * y[i]).sqrt());
+                let mut ll = [ll0; B];
+                // The terms are added in beam order; the beam's constants are selected, not
+                // branched on.
+                for (k, &r) in ranges.iter().enumerate() {
+                    for ((l, &d), &act) in ll.iter_mut().zip(&d).zip(&active) {
+                        let (ln_norm, inv_var) = if act == k as u64 {
+                            (ln_norm[0], inv_var[0])
+                        } else {
+                            (ln_norm[1], inv_var[1])
+                        };
+                        let e = r - d;
+                        *l += ln_norm - 0.5 * e * e * inv_var;
+                    }
+                }
+                for (l, d) in ll.iter_mut().zip(d) {
+                    if !d.is_finite() {
+                        *l = f64::NEG_INFINITY;
+                    }
+                }
+                ll
+            },
+        )
     }
 
     /// One decision step of object `k` alone: `substeps` RK4 steps and the process noise per
@@ -424,28 +464,32 @@ impl Pomdp for VdpTrack {
         }
         // The closure owns copies of the steppers and the lanes (values, not references), so the
         // compiler knows that the stores to the lanes alias nothing and keeps them in registers.
+        // It writes the next states into the array that is returned (so the batch is not copied
+        // out of the dispatched function).
         let (rk4s, substeps) = (self.rk4, self.params.substeps);
-        let mut lanes = Lanes::gather(&s);
-        lanes = self.simd.run(
+        let sigma = self.params.process_noise_std;
+        let mut next = [VdpState::new([Vector2::zeros(); OBJECTS], 0); B];
+        let out = &mut next;
+        self.simd.run(
             #[inline(always)]
             move || {
+                let mut lanes = Lanes::gather(&s);
                 for _ in 0..substeps {
                     for ((rk4, x), y) in rk4s.iter().zip(&mut lanes.x).zip(&mut lanes.y) {
                         rk4.step_lanes(x, y);
                     }
                 }
-                lanes
+                for (i, (n, s)) in out.iter_mut().zip(s).enumerate() {
+                    for (k, p) in n.pos.iter_mut().enumerate() {
+                        let nx: f64 = rng.sample(StandardNormal);
+                        let ny: f64 = rng.sample(StandardNormal);
+                        *p = Vector2::new(lanes.x[k][i] + sigma * nx, lanes.y[k][i] + sigma * ny);
+                    }
+                    n.t = s.t + 1;
+                }
             },
         );
-        let sigma = self.params.process_noise_std;
-        std::array::from_fn(|i| {
-            let pos = std::array::from_fn(|k| {
-                let nx: f64 = rng.sample(StandardNormal);
-                let ny: f64 = rng.sample(StandardNormal);
-                Vector2::new(lanes.x[k][i] + sigma * nx, lanes.y[k][i] + sigma * ny)
-            });
-            VdpState { pos, t: s[i].t + 1 }
-        })
+        next
     }
 
     fn observation<R: Rng + ?Sized>(
@@ -498,6 +542,19 @@ impl ObservationModel for VdpTrack {
         o: &VdpObservation,
     ) -> f64 {
         self.position_log_likelihood(*a, &next_state.pos[*a], o)
+    }
+
+    /// The batch in lock-step (`position_log_likelihoods`): the same values, bit for bit.
+    fn observation_log_likelihoods<const B: usize>(
+        &self,
+        _s: [&VdpState; B],
+        a: &usize,
+        next_states: &[VdpState; B],
+        o: &VdpObservation,
+    ) -> [f64; B] {
+        let x = std::array::from_fn(|i| next_states[i].pos[*a].x);
+        let y = std::array::from_fn(|i| next_states[i].pos[*a].y);
+        self.position_log_likelihoods(*a, x, y, o)
     }
 }
 
@@ -581,6 +638,23 @@ impl FactoredPomdp for VdpTrack {
         } else {
             0.0
         }
+    }
+
+    /// The batch in lock-step (`position_log_likelihoods`): the same values, bit for bit.
+    fn factor_log_likelihoods<const B: usize>(
+        &self,
+        k: usize,
+        _s: [&VdpObject; B],
+        a: &usize,
+        next: &[VdpObject; B],
+        o: &VdpObservation,
+    ) -> [f64; B] {
+        if *a != k {
+            return [0.0; B];
+        }
+        let x = std::array::from_fn(|i| next[i].pos.x);
+        let y = std::array::from_fn(|i| next[i].pos.y);
+        self.position_log_likelihoods(k, x, y, o)
     }
 
     fn factor_reward(&self, k: usize, s_k: &VdpObject, a: &usize, _next_k: &VdpObject) -> f64 {
@@ -760,9 +834,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn beam_and_likelihood_are_bit_identical_to_the_branching_code() {
-        let m = VdpTrack::new(VdpTrackParams::table1()).unwrap();
+    /// Positions with every edge case of the sector rule and the likelihood (signed zeros,
+    /// infinities, NaN), then random ones.
+    fn test_points() -> Vec<Vector2<f64>> {
         let edge = [
             0.0,
             -0.0,
@@ -788,6 +862,12 @@ mod tests {
                 rng.random_range(-6.0..6.0),
             ));
         }
+        points
+    }
+
+    /// Observations of every action, then two with a non-finite reading.
+    fn test_observations(m: &VdpTrack) -> Vec<VdpObservation> {
+        let mut rng = rng_from_seed(6);
         let s = m.initial_state(&mut rng);
         let mut observations: Vec<VdpObservation> = (0..40)
             .map(|i| {
@@ -800,6 +880,17 @@ mod tests {
         observations.push(bad);
         bad.ranges[5] = f64::INFINITY;
         observations.push(bad);
+        observations
+    }
+
+    fn same_ll(g: f64, w: f64) -> bool {
+        g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan())
+    }
+
+    #[test]
+    fn beam_and_likelihood_are_bit_identical_to_the_branching_code() {
+        let m = VdpTrack::new(VdpTrackParams::table1()).unwrap();
+        let (points, observations) = (test_points(), test_observations(&m));
         for p in &points {
             assert_eq!(active_beam(p), reference_beam(p), "{p:?}");
             for o in &observations {
@@ -808,7 +899,51 @@ mod tests {
                         m.position_log_likelihood(a, p, o),
                         reference_ll(&m, a, p, o),
                     );
-                    assert!(g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()));
+                    assert!(same_ll(g, w));
+                }
+            }
+        }
+    }
+
+    /// The lock-step likelihoods (joint batches of 32, factored batches of 8) at every vector
+    /// level give the scalar rule's bits for every lane.
+    #[test]
+    fn batched_likelihoods_are_bit_identical_to_the_scalar_rule() {
+        let points = test_points();
+        for m in models() {
+            let observations = test_observations(&m);
+            for o in &observations {
+                for a in 0..OBJECTS {
+                    for batch in points.chunks_exact(32) {
+                        let next: [VdpState; 32] = std::array::from_fn(|i| {
+                            let mut pos = [Vector2::zeros(); OBJECTS];
+                            pos[a] = batch[i];
+                            VdpState { pos, t: 1 }
+                        });
+                        let prior = [&next[0]; 32];
+                        let got = m.observation_log_likelihoods(prior, &a, &next, o);
+                        for (g, p) in got.iter().zip(batch) {
+                            assert!(same_ll(*g, reference_ll(&m, a, p, o)), "{p:?}");
+                        }
+                    }
+                    for batch in points.chunks_exact(8) {
+                        let next: [VdpObject; 8] = std::array::from_fn(|i| VdpObject {
+                            pos: batch[i],
+                            t: 1,
+                        });
+                        let prior = [&next[0]; 8];
+                        for k in 0..OBJECTS {
+                            let got = m.factor_log_likelihoods(k, prior, &a, &next, o);
+                            for (g, p) in got.iter().zip(batch) {
+                                let want = if k == a {
+                                    reference_ll(&m, a, p, o)
+                                } else {
+                                    0.0
+                                };
+                                assert!(same_ll(*g, want), "{p:?}");
+                            }
+                        }
+                    }
                 }
             }
         }
