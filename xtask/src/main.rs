@@ -15,7 +15,10 @@ fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
         Some("validate") => validate::main(&args[1..]),
-        Some("experiment") => experiment::main(&args[1..]),
+        // A bad MDH_SIMD (an environment setting) is reported as itself, before any config.
+        Some("experiment") => mdh_core::Vectorizer::from_env()
+            .map_err(|e| e.to_string())
+            .and_then(|_| experiment::main(&args[1..])),
         _ => Err("usage: cargo xtask <validate|experiment> ...".to_string()),
     };
     match result {

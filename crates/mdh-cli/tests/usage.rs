@@ -90,3 +90,26 @@ fn usage_errors_exit_2_and_value_errors_exit_1() {
     assert!(stderr(&o).contains("incomplete: 1 of"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A bad `MDH_SIMD` is an environment setting, reported as itself (not as a config field) with
+/// exit 1 before any config is read; `portable` is always accepted.
+#[test]
+fn a_bad_vector_level_is_named_as_the_environment_variable() {
+    let toy = toy();
+    let toy = toy.to_str().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_mdh"))
+        .args(["check", toy])
+        .env("MDH_SIMD", "sse9")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("MDH_SIMD = sse9") && err.contains("auto, avx512, avx2, portable"));
+    assert!(!err.contains("config field"), "{err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_mdh"))
+        .args(["check", toy])
+        .env("MDH_SIMD", "portable")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}

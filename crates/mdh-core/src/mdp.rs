@@ -15,7 +15,8 @@ pub trait Mdp {
     /// Discount factor `gamma`.
     fn discount(&self) -> f64;
 
-    /// Whether `s` is terminal.
+    /// Whether `s` is terminal: a function of `s` alone (planners may evaluate it once per tree
+    /// node and keep the answer).
     fn is_terminal(&self, s: &Self::State) -> bool;
 
     /// The action space.

@@ -118,6 +118,11 @@ fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
+    if matches!(cli.command, Command::Run { .. } | Command::Check { .. }) {
+        // The vector level is an environment setting, not a config field: a bad MDH_SIMD is
+        // reported as itself, before any config is read.
+        mdh_core::Vectorizer::from_env()?;
+    }
     match cli.command {
         Command::Run {
             config,

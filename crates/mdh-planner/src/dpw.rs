@@ -208,6 +208,8 @@ impl<A> Tree<A> {
 /// action gets a new child when its child count is `<= k_state n^alpha_state`, otherwise one of
 /// its children is drawn in proportion to how often it was generated (every generated state is its
 /// own child, so uniformly); the chosen action has the highest `Q` among visited root actions.
+/// [`Mdp::is_terminal`] is evaluated once per node, when the node is made (for the root, once per
+/// search), not on every visit: for a belief MDP it reads every particle of the belief.
 ///
 /// # Example: a two-armed bandit as a one-state MDP
 ///

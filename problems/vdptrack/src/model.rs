@@ -137,6 +137,37 @@ struct Lanes<const B: usize> {
     y: [[f64; B]; OBJECTS],
 }
 
+/// The constants of the likelihood of one action (a copy, so that a dispatched closure owns them).
+#[derive(Debug, Clone, Copy)]
+struct Beams {
+    /// `ln P(detected | a)` and `ln P(missed | a)`.
+    ln_detect: [f64; 2],
+    /// `-ln(sigma) - ln sqrt(2 pi)` for the accurate and the coarse beam.
+    ln_norm: [f64; 2],
+    /// `1 / sigma^2` for the accurate and the coarse beam.
+    inv_var: [f64; 2],
+}
+
+impl Beams {
+    /// `ln P(detected | a) + sum_k ln N(ranges[k]; d, sigma_k^2)` with the accurate beam
+    /// `active` (`BEAMS` for none): the terms added in beam order, the beam's constants selected,
+    /// not branched on. The one expression the single and the batched likelihood evaluate.
+    #[inline(always)]
+    fn sum(&self, o: &VdpObservation, d: f64, active: usize) -> f64 {
+        let mut ll = self.ln_detect[usize::from(!o.detected)];
+        for (k, &r) in o.ranges.iter().enumerate() {
+            let (ln_norm, inv_var) = if k == active {
+                (self.ln_norm[0], self.inv_var[0])
+            } else {
+                (self.ln_norm[1], self.inv_var[1])
+            };
+            let e = r - d;
+            ll += ln_norm - 0.5 * e * e * inv_var;
+        }
+        ll
+    }
+}
+
 impl<const B: usize> Lanes<B> {
     /// The batch's positions, transposed into coordinate arrays.
     #[inline(always)]
@@ -309,13 +340,28 @@ impl VdpTrack {
     /// after the move (what both the joint and the factored likelihood evaluate).
     #[inline]
     fn position_log_likelihood(&self, a: usize, p: &Vector2<f64>, o: &VdpObservation) -> f64 {
-        let [ll] = self.position_log_likelihoods(a, [p.x], [p.y], o);
-        ll
+        let d = p.norm();
+        // One test for the whole observation (any non-finite reading gives -inf, wherever it is).
+        if !(d.is_finite() && o.ranges.iter().all(|r| r.is_finite())) {
+            return f64::NEG_INFINITY;
+        }
+        let active = if o.detected { active_beam(p) } else { BEAMS };
+        self.beams(a).sum(o, d, active)
+    }
+
+    /// The likelihood's constants for action `a`.
+    #[inline(always)]
+    fn beams(&self, a: usize) -> Beams {
+        Beams {
+            ln_detect: self.ln_detect[a],
+            ln_norm: self.ln_norm,
+            inv_var: self.inv_var,
+        }
     }
 
     /// [`position_log_likelihood`](Self::position_log_likelihood) of a batch of positions given
-    /// as coordinate arrays, computed in lock-step at the dispatched vector level: each lane does
-    /// the scalar rule's operations in the scalar rule's order, so every value is the same, bit
+    /// as coordinate arrays, the lanes computed in lock-step at the dispatched vector level: each
+    /// lane evaluates the single rule's expressions in its order, so every value is the same, bit
     /// for bit, whatever the batch size or the vector level.
     #[inline]
     fn position_log_likelihoods<const B: usize>(
@@ -325,47 +371,23 @@ impl VdpTrack {
         y: [f64; B],
         o: &VdpObservation,
     ) -> [f64; B] {
-        // One test for the whole observation (any non-finite reading gives -inf, wherever it is).
         if !o.ranges.iter().all(|r| r.is_finite()) {
             return [f64::NEG_INFINITY; B];
         }
-        // The sector tests are integer selects (see `active_beam`); the beam terms below select
-        // each lane's constants by comparing with its active beam.
-        let active: [u64; B] = std::array::from_fn(|i| {
-            if o.detected {
-                active_beam(&Vector2::new(x[i], y[i])) as u64
-            } else {
-                BEAMS as u64
-            }
-        });
-        let ll0 = self.ln_detect[a][usize::from(!o.detected)];
-        let (ranges, ln_norm, inv_var) = (o.ranges, self.ln_norm, self.inv_var);
         // Values moved into the closure, as in `transitions`.
+        let (beams, o) = (self.beams(a), *o);
         self.simd.run(
             #[inline(always)]
             move || {
-                // |p| as `Vector2::norm` computes it: sqrt(x x + y y).
-                let d: [f64; B] = std::array::from_fn(|i| (x[i] * x[i] + y[i] * y[i]).sqrt());
-                let mut ll = [ll0; B];
-                // The terms are added in beam order; the beam's constants are selected, not
-                // branched on.
-                for (k, &r) in ranges.iter().enumerate() {
-                    for ((l, &d), &act) in ll.iter_mut().zip(&d).zip(&active) {
-                        let (ln_norm, inv_var) = if act == k as u64 {
-                            (ln_norm[0], inv_var[0])
-                        } else {
-                            (ln_norm[1], inv_var[1])
-                        };
-                        let e = r - d;
-                        *l += ln_norm - 0.5 * e * e * inv_var;
-                    }
-                }
-                for (l, d) in ll.iter_mut().zip(d) {
+                std::array::from_fn(|i| {
+                    let p = Vector2::new(x[i], y[i]);
+                    let d = p.norm();
                     if !d.is_finite() {
-                        *l = f64::NEG_INFINITY;
+                        return f64::NEG_INFINITY;
                     }
-                }
-                ll
+                    let active = if o.detected { active_beam(&p) } else { BEAMS };
+                    beams.sum(&o, d, active)
+                })
             },
         )
     }
