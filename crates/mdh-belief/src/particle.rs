@@ -13,7 +13,8 @@
 //!    time (then 8, then one) through `Pomdp::transitions`, which a problem may override to
 //!    integrate a batch in lock-step; the random numbers are drawn as one call per particle would
 //!    draw them, so the batch sizes never change a result. Each batch is scored in one call of
-//!    `ObservationModel::observation_log_likelihoods` (bit for bit the per-particle values).
+//!    `ObservationModel::observation_log_likelihoods` (`ParticleModel::log_likelihoods` when
+//!    filtering only; bit for bit the per-particle values).
 //! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
 //!    `w'_j = w_j exp(ll_j - max_k ll_k)`, then normalised; the prior weights are kept (multiplied
 //!    into) when no resampling happened. (Should that sum be subnormal, because the particles that
