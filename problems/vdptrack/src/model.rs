@@ -867,6 +867,9 @@ mod tests {
             2.5,
             -2.5,
             f64::MIN_POSITIVE,
+            // finite coordinates whose norm overflows
+            1e200,
+            -1e200,
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::NAN,
@@ -947,6 +950,9 @@ mod tests {
                         for (g, p) in got.iter().zip(batch) {
                             assert!(same_ll(*g, reference_ll(&m, a, p, o)), "{p:?}");
                         }
+                        // a batch of one (the filters' remainder) through the same path
+                        let [one] = m.observation_log_likelihoods([&next[5]], &a, &[next[5]], o);
+                        assert!(same_ll(one, reference_ll(&m, a, &batch[5], o)));
                     }
                     for batch in points.chunks_exact(8) {
                         let next: [VdpObject; 8] = std::array::from_fn(|i| VdpObject {
