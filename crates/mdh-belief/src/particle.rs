@@ -621,7 +621,6 @@ pub(crate) fn propagate<S, R, T>(
     out: &mut Propagated<S>,
     mut step: T,
 ) where
-    S: Clone,
     R: Rng + ?Sized,
     T: BatchStep<S, R>,
 {
@@ -640,7 +639,6 @@ fn propagate_batches<'a, const B: usize, S, R, T>(
     step: &mut T,
 ) -> &'a [usize]
 where
-    S: Clone,
     R: Rng + ?Sized,
     T: BatchStep<S, R>,
 {
@@ -650,7 +648,7 @@ where
         let prior: [&S; B] = std::array::from_fn(|i| &parts[batch[i]]);
         let next = step.many(prior, rng);
         let (ll, r) = step.scores(prior, &next);
-        out.push(b, batch, &next, ll, r);
+        out.push(b, batch, next, ll, r);
     }
     batches.remainder()
 }
@@ -729,12 +727,10 @@ impl<S> Propagated<S> {
         &mut self,
         b: &ParticleBelief<S>,
         ancestors: &[usize],
-        next: &[S; B],
+        next: [S; B],
         mut ll: [f64; B],
         r: [f64; B],
-    ) where
-        S: Clone,
-    {
+    ) {
         let (mut expected_reward, mut max_ll) = (self.expected_reward, self.max_ll);
         for ((l, r), &k) in ll.iter_mut().zip(r).zip(ancestors) {
             let w = if self.resampled {
@@ -751,9 +747,7 @@ impl<S> Propagated<S> {
         }
         (self.expected_reward, self.max_ll) = (expected_reward, max_ll);
         self.ll.extend_from_slice(&ll);
-        // Copied from the batch in place (moving the array through an iterator would copy it
-        // whole first).
-        self.particles.extend_from_slice(next);
+        self.particles.extend(next);
     }
 
     /// Phase 3: weighting, the marginal likelihood and the depletion rule (module documentation).

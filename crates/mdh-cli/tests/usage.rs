@@ -5,8 +5,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn mdh(args: &[&str]) -> Output {
+    mdh_with(args, &[])
+}
+
+/// `mdh` with extra environment variables.
+fn mdh_with(args: &[&str], vars: &[(&str, &str)]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mdh"))
         .args(args)
+        .envs(vars.iter().copied())
         .output()
         .unwrap()
 }
@@ -97,19 +103,11 @@ fn usage_errors_exit_2_and_value_errors_exit_1() {
 fn a_bad_vector_level_is_named_as_the_environment_variable() {
     let toy = toy();
     let toy = toy.to_str().unwrap();
-    let o = Command::new(env!("CARGO_BIN_EXE_mdh"))
-        .args(["check", toy])
-        .env("MDH_SIMD", "sse9")
-        .output()
-        .unwrap();
+    let o = mdh_with(&["check", toy], &[("MDH_SIMD", "sse9")]);
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     let err = stderr(&o);
     assert!(err.contains("MDH_SIMD = sse9") && err.contains("auto, avx512, avx2, portable"));
     assert!(!err.contains("config field"), "{err}");
-    let o = Command::new(env!("CARGO_BIN_EXE_mdh"))
-        .args(["check", toy])
-        .env("MDH_SIMD", "portable")
-        .output()
-        .unwrap();
+    let o = mdh_with(&["check", toy], &[("MDH_SIMD", "portable")]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }

@@ -625,6 +625,8 @@ mod tests {
                 (0, 0) => (9, 1.0),
                 (0, 1) => (1, 0.0),
                 (3, _) => (4, 10.0),
+                // Never taken: the terminal states pay 100 if a planner expanded them.
+                (4 | 9, _) => (*s, 100.0),
                 (s, _) => (s + 1, 0.0),
             })
         }
@@ -917,35 +919,9 @@ mod tests {
         assert_eq!(info.root.iter().map(|s| s.visits).sum::<u64>(), 400);
     }
 
-    /// 0 -> 2 -> 1 (terminal, reward 1 on arrival); stepping *from* 1 would pay 100, so a
-    /// terminal node that were expanded would show in `Q`.
-    #[derive(Debug, Clone)]
-    struct TrapAfterTerminal;
-
-    impl Mdp for TrapAfterTerminal {
-        type State = u8;
-        type Action = u8;
-        fn discount(&self) -> f64 {
-            0.9
-        }
-        fn is_terminal(&self, s: &u8) -> bool {
-            *s == 1
-        }
-        fn actions(&self) -> Actions<'_, u8> {
-            Actions::Finite(&CHAIN_ACTIONS)
-        }
-        fn step<R: Rng + ?Sized>(&self, s: &u8, _: &u8, _: &mut R) -> Result<(u8, f64)> {
-            Ok(match *s {
-                0 => (2, 0.0),
-                2 => (1, 1.0),
-                _ => (1, 100.0),
-            })
-        }
-    }
-
-    /// The per-node terminal flag survives a kept tree: after rerooting to 2, whose children are
-    /// the terminal state 1, every root action's value is exactly the arrival reward 1, in the
-    /// kept part and in the new queries alike, and so is the fresh plan's.
+    /// The per-node terminal flag survives a kept tree: after rerooting to 3, whose children are
+    /// the terminal state 4 (which would pay 100 if expanded), every root action's value is
+    /// exactly the arrival reward 10, in the kept part and in the new queries alike.
     #[test]
     fn terminal_nodes_stay_terminal_in_a_kept_tree() {
         let cfg = DpwConfig {
@@ -955,17 +931,17 @@ mod tests {
             alpha_state: 0.0,
             ..Default::default()
         };
-        let mut p = Dpw::new(TrapAfterTerminal, cfg.clone(), ConstantValue(0.0)).unwrap();
+        let mut p = Dpw::new(Chain, cfg.clone(), ConstantValue(0.0)).unwrap();
         let mut rng = rng_from_seed(4);
-        p.action(&0, &mut rng).unwrap();
-        assert!(p.reroot(&0, |s| *s == 2));
+        p.action(&2, &mut rng).unwrap();
+        assert!(p.reroot(&1, |s| *s == 3));
         let kept: u64 = p.state_node_counts()[0].0;
         assert!(kept > 50, "{kept}");
-        let (_, info) = p.action(&2, &mut rng).unwrap();
+        let (_, info) = p.action(&3, &mut rng).unwrap();
         assert_eq!(info.root.iter().map(|s| s.visits).sum::<u64>(), kept + 300);
-        assert!(info.root.iter().all(|s| s.q == 1.0), "{:?}", info.root);
+        assert!(info.root.iter().all(|s| s.q == 10.0), "{:?}", info.root);
         // The root itself: a terminal root is never expanded.
-        let mut fresh = Dpw::new(TrapAfterTerminal, cfg, ConstantValue(0.0)).unwrap();
-        assert!(fresh.action(&1, &mut rng).is_err());
+        let mut fresh = Dpw::new(Chain, cfg, ConstantValue(0.0)).unwrap();
+        assert!(fresh.action(&4, &mut rng).is_err());
     }
 }

@@ -137,8 +137,8 @@ struct Lanes<const B: usize> {
     y: [[f64; B]; OBJECTS],
 }
 
-/// The constants of the likelihood of one action (a copy, so that a dispatched closure owns them).
-#[derive(Debug, Clone, Copy)]
+/// The constants of the likelihood of one action (`Copy`, so that a dispatched closure owns them).
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Beams {
     /// `ln P(detected | a)` and `ln P(missed | a)`.
     ln_detect: [f64; 2],
@@ -234,12 +234,8 @@ pub fn active_beam(p: &Vector2<f64>) -> usize {
 #[derive(Debug, Clone, PartialEq)]
 pub struct VdpTrack {
     params: VdpTrackParams,
-    /// `ln p_detect[k]` and `ln(1 - p_detect[k])`.
-    ln_detect: [[f64; 2]; OBJECTS],
-    /// `-ln(sigma) - ln sqrt(2 pi)` for the accurate and the coarse beam.
-    ln_norm: [f64; 2],
-    /// `1 / sigma^2` for the accurate and the coarse beam.
-    inv_var: [f64; 2],
+    /// The likelihood's constants when object `k` is looked at.
+    beams: [Beams; OBJECTS],
     /// One RK4 stepper per object.
     rk4: [Rk4; OBJECTS],
     /// The vector level the batched paths run at (`MDH_SIMD`; never changes a result).
@@ -250,12 +246,17 @@ impl VdpTrack {
     /// Builds the problem after [`VdpTrackParams::validate`].
     pub fn new(params: VdpTrackParams) -> Result<Self, Error> {
         params.validate()?;
-        let ln_detect = params.p_detect.map(|p| [p.ln(), (1.0 - p).ln()]);
         let stds = [params.accurate_beam_std, params.coarse_beam_std];
+        let (ln_norm, inv_var) = (
+            stds.map(|s| -s.ln() - LN_SQRT_2PI),
+            stds.map(|s| 1.0 / (s * s)),
+        );
         Ok(Self {
-            ln_detect,
-            ln_norm: stds.map(|s| -s.ln() - LN_SQRT_2PI),
-            inv_var: stds.map(|s| 1.0 / (s * s)),
+            beams: params.p_detect.map(|p| Beams {
+                ln_detect: [p.ln(), (1.0 - p).ln()],
+                ln_norm,
+                inv_var,
+            }),
             rk4: params.mu.map(|mu| Rk4::new(mu, params.dt)),
             simd: Vectorizer::from_env()?,
             params,
@@ -346,17 +347,7 @@ impl VdpTrack {
             return f64::NEG_INFINITY;
         }
         let active = if o.detected { active_beam(p) } else { BEAMS };
-        self.beams(a).sum(o, d, active)
-    }
-
-    /// The likelihood's constants for action `a`.
-    #[inline(always)]
-    fn beams(&self, a: usize) -> Beams {
-        Beams {
-            ln_detect: self.ln_detect[a],
-            ln_norm: self.ln_norm,
-            inv_var: self.inv_var,
-        }
+        self.beams[a].sum(o, d, active)
     }
 
     /// [`position_log_likelihood`](Self::position_log_likelihood) of a batch of positions given
@@ -375,7 +366,7 @@ impl VdpTrack {
             return [f64::NEG_INFINITY; B];
         }
         // Values moved into the closure, as in `transitions`.
-        let (beams, o) = (self.beams(a), *o);
+        let (beams, o) = (self.beams[a], *o);
         self.simd.run(
             #[inline(always)]
             move || {
@@ -752,14 +743,15 @@ mod tests {
             return f64::NEG_INFINITY;
         }
         let active = if o.detected { reference_beam(p) } else { BEAMS };
-        let mut ll = m.ln_detect[a][usize::from(!o.detected)];
+        let c = &m.beams[a];
+        let mut ll = c.ln_detect[usize::from(!o.detected)];
         for (k, &r) in o.ranges.iter().enumerate() {
             if !r.is_finite() {
                 return f64::NEG_INFINITY;
             }
             let j = usize::from(k != active);
             let e = r - d;
-            ll += m.ln_norm[j] - 0.5 * e * e * m.inv_var[j];
+            ll += c.ln_norm[j] - 0.5 * e * e * c.inv_var[j];
         }
         ll
     }
