@@ -270,3 +270,326 @@ fn messages_name_what_they_are_about() {
     let _ = std::fs::remove_dir_all(&dir);
     let _ = std::fs::remove_dir_all(&split);
 }
+
+// Second pass (issue 26): nothing finished is lost, every stored record is checked, and no
+// value that `check` accepts reaches a crash.
+
+/// The runs of a folder's `runs.jsonl`, as (point, run) pairs.
+fn units_in(path: &Path) -> Vec<(usize, usize)> {
+    let mut u: Vec<(usize, usize)> = mdh_experiment::store::read_runs(path, false)
+        .unwrap()
+        .iter()
+        .map(|r| (r.point, r.run))
+        .collect();
+    u.sort();
+    u
+}
+
+#[test]
+fn merge_keeps_every_finished_run_whatever_runs_says_now() {
+    let reg = mdh_adapters::builtin();
+    let four = spec_of(&toy_config("unused", 4)).unwrap();
+    let two = spec_of(&toy_config("unused", 2)).unwrap();
+    // Whole runs: 16 finished, then a run with runs = 2 (rewrites config.json), then merge.
+    let dir = scratch("merge-lower-runs");
+    mdh_experiment::run_experiment(&four, &opts(&dir, Shard::ALL, false)).unwrap();
+    mdh_experiment::run_experiment(&two, &opts(&dir, Shard::ALL, false)).unwrap();
+    let out = mdh_experiment::merge(&dir, &reg).unwrap();
+    assert_eq!(
+        units_in(&dir.join("runs.jsonl")).len(),
+        16,
+        "merge dropped runs"
+    );
+    assert_eq!(out.records.len(), 8, "the summary counts runs < 2");
+    assert!(
+        out.notes.iter().any(|n| n.contains("8 runs beyond")),
+        "{:?}",
+        out.notes
+    );
+    // The folder still holds the larger experiment: nothing to redo.
+    let again = mdh_experiment::run_experiment(&four, &opts(&dir, Shard::ALL, false)).unwrap();
+    assert_eq!((again.ran, again.skipped), (0, 16));
+    // Cluster recipe: shards run with 4 runs, one resubmitted without --runs (2), then merge.
+    let split = scratch("merge-lower-runs-shards");
+    for i in 1..=2 {
+        mdh_experiment::run_experiment(&four, &opts(&split, Shard { index: i, count: 2 }, false))
+            .unwrap();
+    }
+    mdh_experiment::run_experiment(&two, &opts(&split, Shard { index: 2, count: 2 }, false))
+        .unwrap();
+    mdh_experiment::merge(&split, &reg).unwrap();
+    let direct = scratch("merge-lower-runs-direct");
+    let whole = mdh_experiment::run_experiment(&four, &opts(&direct, Shard::ALL, false)).unwrap();
+    let merged = mdh_experiment::store::read_runs(&split.join("runs.jsonl"), false).unwrap();
+    let mut merged = mdh_tests::untimed(&merged);
+    merged.sort_by_key(|r| (r.point, r.run));
+    assert_eq!(merged, mdh_tests::untimed(&whole.records));
+    for d in [dir, split, direct] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn a_runs_file_that_does_not_end_in_a_record_is_refused_not_cut() {
+    let spec = spec_of(&toy_config("unused", 2)).unwrap();
+    let reg = mdh_adapters::builtin();
+    let dir = scratch("garbage-runs");
+    mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    // A megabyte of garbage without a newline in place of the runs.
+    let path = dir.join("runs.jsonl");
+    std::fs::write(&path, vec![b'x'; 1 << 20]).unwrap();
+    let before = snapshot(&dir);
+    let err = mdh_experiment::report(&dir, &reg).unwrap_err().to_string();
+    assert!(
+        err.contains("runs.jsonl") && err.contains("does not end in a run record"),
+        "{err}"
+    );
+    let err = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("does not end in a run record"), "{err}");
+    assert!(
+        err.contains(&(1usize << 20).to_string()),
+        "names the bytes: {err}"
+    );
+    assert_eq!(snapshot(&dir), before, "the refused run changed the folder");
+    // Not even --fresh cuts it: what the file holds cannot be told to be this config's.
+    assert!(mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, true)).is_err());
+    assert_eq!(
+        snapshot(&dir),
+        before,
+        "the refused --fresh changed the folder"
+    );
+    // A real torn write is still repaired, and said so with its size.
+    std::fs::remove_file(&path).unwrap();
+    mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let first = text.lines().next().unwrap();
+    let torn = format!("{}\n{}", first, &first[..40]);
+    std::fs::write(&path, &torn).unwrap();
+    let out = mdh_experiment::report(&dir, &reg).unwrap();
+    assert!(
+        out.notes
+            .iter()
+            .any(|n| n.contains("torn last line of 40 bytes")),
+        "{:?}",
+        out.notes
+    );
+    let out = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    assert!(
+        out.notes
+            .iter()
+            .any(|n| n.contains("40 bytes") && n.contains("dropped")),
+        "{:?}",
+        out.notes
+    );
+    assert_eq!(out.records.len(), 8);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn duplicate_keys_are_an_error_naming_the_key_and_its_path() {
+    let text = toy_config("out", 2).to_string();
+    let cases = [
+        (
+            text.replacen("\"seed\":11", "\"seed\":1,\"seed\":2", 1),
+            "seed",
+        ),
+        (
+            text.replacen("\"eps\":0.2", "\"eps\":0.2,\"eps\":0.3", 1),
+            "decision.eps",
+        ),
+        (
+            text.replacen(
+                "\"reward\":\"none\"",
+                "\"reward\":\"none\",\"reward\":\"none\"",
+                1,
+            ),
+            "sweep[0].reward",
+        ),
+    ];
+    for (t, field) in cases {
+        assert_ne!(t, text, "the case did not apply: {field}");
+        let err = mdh_experiment::Config::from_json(&t).unwrap_err();
+        assert_eq!(err.field, field, "{err}");
+        assert!(err.reason.contains("duplicate key"), "{err}");
+    }
+}
+
+/// A change to one stored record.
+type Edit = fn(&mut serde_json::Value);
+
+#[test]
+fn a_record_with_the_right_hash_but_impossible_content_is_refused_before_any_rewrite() {
+    let spec = spec_of(&toy_config("unused", 2)).unwrap();
+    let reg = mdh_adapters::builtin();
+    let dir = scratch("impossible-record");
+    mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    let path = dir.join("runs.jsonl");
+    let good = std::fs::read_to_string(&path).unwrap();
+    let edits: [(&str, Edit); 4] = [
+        ("true_hypothesis", |v| {
+            v["metrics"]["true_hypothesis"] = json!(7)
+        }),
+        ("hypothesis_probs", |v| {
+            v["trace"][0]["hypothesis_probs"] = json!([1.0])
+        }),
+        ("final_probs", |v| {
+            v["metrics"]["final_probs"] = json!([0.5, 0.5])
+        }),
+        ("seed", |v| v["seed"] = json!(3)),
+    ];
+    for (what, edit) in edits {
+        let mut lines: Vec<String> = good.lines().map(String::from).collect();
+        let mut v: serde_json::Value = serde_json::from_str(&lines[3]).unwrap();
+        edit(&mut v);
+        lines[3] = v.to_string();
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        let before = snapshot(&dir);
+        let err = mdh_experiment::report(&dir, &reg).unwrap_err().to_string();
+        assert!(
+            err.contains("line 4") && err.contains(what),
+            "{what}: {err}"
+        );
+        assert_eq!(
+            snapshot(&dir),
+            before,
+            "{what}: report rewrote files before refusing"
+        );
+        let err = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("line 4"), "{what}: {err}");
+        assert_eq!(
+            snapshot(&dir),
+            before,
+            "{what}: run rewrote files before refusing"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[cfg(unix)]
+#[test]
+fn runs_files_that_are_not_regular_files_are_refused() {
+    let spec = spec_of(&toy_config("unused", 2)).unwrap();
+    let reg = mdh_adapters::builtin();
+    let dir = scratch("not-regular");
+    mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    let path = dir.join("runs.jsonl");
+    // A link to an endless device: read until memory ran out before.
+    std::fs::remove_file(&path).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &path).unwrap();
+    for err in [
+        mdh_experiment::report(&dir, &reg).unwrap_err().to_string(),
+        mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false))
+            .unwrap_err()
+            .to_string(),
+        mdh_experiment::merge(&dir, &reg).unwrap_err().to_string(),
+    ] {
+        assert!(err.contains("not a regular file"), "{err}");
+    }
+    // A FIFO: `run` hung on opening it before.
+    std::fs::remove_file(&path).unwrap();
+    let made = std::process::Command::new("mkfifo")
+        .arg(&path)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let err = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("not a regular file"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn values_that_would_overflow_are_rejected_or_computed_stably() {
+    // Rewards that sum to infinity were stored as null.
+    let mut c = toy_config("out", 2);
+    c["problem"]["rewards"] = json!([1e308, 0.4]);
+    c["problem"]["discount"] = json!(1.0);
+    let err = spec_of(&c).unwrap_err();
+    assert_eq!(err.field, "problem.rewards[0]", "{err}");
+    // A weight of 1e308 passed check and failed as "UCB is NaN", naming no field.
+    let mut c = toy_config("out", 2);
+    c["sweep"][1]["weights"] = json!([1e308]);
+    let err = spec_of(&c).unwrap_err();
+    assert_eq!(err.field, "sweep[1].weights[0]", "{err}");
+    // The SEM of values near 1e155 overflowed to inf (squared deviations).
+    let xs = [1e155, 3e155, 2e155, 4e155];
+    let m = mdh_experiment::MeanSem::of(&xs);
+    assert!(m.sem.is_finite() && m.mean.is_finite(), "{m:?}");
+    let expect = mdh_experiment::MeanSem::of(&[1.0, 3.0, 2.0, 4.0]);
+    assert!((m.mean / 1e155 - expect.mean).abs() < 1e-12, "{m:?}");
+    assert!((m.sem / 1e155 - expect.sem).abs() < 1e-12, "{m:?}");
+    // Every base reward equal at about 1e17: tradeoff.svg never finished before. The toy's
+    // rewards are bounded at 1e12, so build the folder's records by hand from a real run.
+    let spec = spec_of(&toy_config("unused", 2)).unwrap();
+    let dir = scratch("huge-equal-rewards");
+    let out = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    let mut recs = out.records.clone();
+    for r in &mut recs {
+        r.metrics.discounted_base_reward = 1.2345e17;
+    }
+    let (rows, files) = mdh_experiment::finalize(&dir, &spec, &recs).unwrap();
+    assert!(rows.iter().all(|r| r.base_reward.sem == 0.0));
+    let svg = std::fs::read_to_string(dir.join("tradeoff.svg")).unwrap();
+    assert!(files.iter().any(|f| f.ends_with("tradeoff.svg")));
+    assert!(
+        !svg.contains("NaN") && !svg.contains("inf"),
+        "non-finite coordinates"
+    );
+    assert!(svg.len() < 100_000, "{} bytes", svg.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn check_bounds_the_effective_values() {
+    // 3,000 sweep points x 10^6 runs: aborted on allocating every unit up front.
+    let mut c = toy_config("out", 1_000_000);
+    let weights: Vec<f64> = (1..=3000).map(f64::from).collect();
+    c["sweep"] = json!([{ "reward": "entropy", "weights": weights }]);
+    let err = spec_of(&c).unwrap_err();
+    assert_eq!(err.field, "runs", "{err}");
+    assert!(err.reason.contains("3000 sweep points"), "{err}");
+    // A horizon of 10^9 with max_steps omitted passed, though an explicit 10^9 is rejected.
+    let mut c = toy_config("out", 2);
+    c["problem"]["horizon"] = json!(1_000_000_000u64);
+    let err = spec_of(&c).unwrap_err();
+    assert_eq!(err.field, "max_steps", "{err}");
+    assert!(err.value.contains("horizon"), "{err}");
+    // A search that would recurse too deep is named by its depth field.
+    let mut c = mdh_tests::toy_dpw_config("out", 1);
+    c["problem"]["horizon"] = json!(50_000);
+    c["max_steps"] = json!(2);
+    c["planner"]["depth"] = json!(20_000);
+    assert_eq!(spec_of(&c).unwrap_err().field, "planner.depth");
+    // About 200,000 weights: check was quadratic in the sweep points (minutes).
+    let mut c = toy_config("out", 1);
+    let weights: Vec<f64> = (1..=200_000).map(f64::from).collect();
+    c["sweep"] = json!([{ "reward": "entropy", "weights": weights }]);
+    assert_eq!(spec_of(&c).unwrap().points.len(), 200_000);
+}
+
+#[test]
+fn a_deep_search_that_check_accepts_runs_without_overflowing_the_stack() {
+    // DPW 5,000 levels deep (a chain: one action, one observation child per node, no rollout)
+    // overflowed a worker thread's stack before.
+    let mut c = mdh_tests::toy_dpw_config("out", 1);
+    c["problem"]["horizon"] = json!(6_000);
+    c["problem"]["rewards"] = json!([1.0]);
+    c["problem"]["p_one"] = json!([[0.5], [0.5], [0.5]]);
+    c["sweep"] = json!([{ "reward": "none" }]);
+    c["max_steps"] = json!(1);
+    c["planner"] = json!({
+        "type": "dpw", "tree_queries": 5_000, "depth": 5_000, "k_state": 1.0,
+        "alpha_state": 0.0, "rollout": { "type": "constant", "value": 0.0 }
+    });
+    let spec = spec_of(&c).unwrap();
+    let dir = scratch("deep-search");
+    let out = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
+    assert_eq!(out.records.len(), 1);
+    assert!(out.records[0].trace[0].queries >= 5_000);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -111,3 +111,34 @@ fn a_bad_vector_level_is_named_as_the_environment_variable() {
     let o = mdh_with(&["check", toy], &[("MDH_SIMD", "portable")]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
+
+#[test]
+fn run_never_writes_over_its_own_input_config() {
+    let dir = std::env::temp_dir().join(format!("mdh-own-config-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(toy()).unwrap()).unwrap();
+    c["output"] = dir.to_str().unwrap().into();
+    let own = dir.join("config.json");
+    let text = serde_json::to_string_pretty(&c).unwrap();
+    std::fs::write(&own, &text).unwrap();
+    let o = mdh(&["run", own.to_str().unwrap(), "--runs", "3", "--quiet"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("rewrites"), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(&own).unwrap(),
+        text,
+        "the input config was rewritten"
+    );
+    // A folder's own config.json as written by run resumes it unchanged.
+    let other = dir.join("elsewhere.json");
+    std::fs::write(&other, &text).unwrap();
+    let o = mdh(&["run", other.to_str().unwrap(), "--runs", "1", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let written = std::fs::read_to_string(&own).unwrap();
+    let o = mdh(&["run", own.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&own).unwrap(), written);
+    let _ = std::fs::remove_dir_all(&dir);
+}

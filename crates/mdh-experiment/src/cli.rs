@@ -90,7 +90,46 @@ pub fn load(config: &Path, registry: &Registry) -> Result<Spec, ExperimentError>
         })
 }
 
+/// `run` writes the resolved config to `OUTPUT/config.json`: refuses when that file is the input
+/// config itself and would change (the user's file would be rewritten with defaults and another
+/// run count). Running a folder's own `config.json` unchanged is fine.
+fn refuse_overwriting_input(
+    config: &Path,
+    spec: &Spec,
+    opts: &RunOptions,
+) -> Result<(), ExperimentError> {
+    let folder = opts
+        .output
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&spec.config.output));
+    let target = folder.join(crate::CONFIG_FILE);
+    let same = match (
+        std::fs::canonicalize(config),
+        std::fs::canonicalize(&target),
+    ) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    if !same {
+        return Ok(());
+    }
+    let now = std::fs::read_to_string(config).map_err(|e| ExperimentError::io(config, e))?;
+    if now == crate::resolved_config_text(spec, &folder)? {
+        return Ok(());
+    }
+    Err(ExperimentError::Usage(format!(
+        "{} is the output folder's {}, which run rewrites with the resolved config (defaults \
+         filled in, this run count): copy it elsewhere or choose another output folder \
+         (--output)",
+        config.display(),
+        crate::CONFIG_FILE
+    )))
+}
+
 fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
+    for note in &out.notes {
+        eprintln!("mdh: note: {note}");
+    }
     if let Some(rows) = &out.summary {
         println!("{}", results::table(rows));
         if compare == Some(Compare::Paper) {
@@ -152,6 +191,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
                 quiet,
                 output,
             };
+            refuse_overwriting_input(&config, &spec, &opts)?;
             let start = std::time::Instant::now();
             let out = crate::run_experiment(&spec, &opts)?;
             eprintln!(

@@ -487,9 +487,106 @@ fn required<T>(v: Option<T>, key: &str, what: &str) -> Result<T, ConfigError> {
     v.ok_or_else(|| ConfigError::new(key, "missing", format!("required: {what}")))
 }
 
+/// Walks a JSON document and fails at the first object that holds a key twice, naming the key by
+/// its path (`decision.eps`, `sweep[1].weights`): a plain parse would keep the last value
+/// silently.
+struct UniqueKeys<'a>(&'a str);
+
+/// The path of a child of the node at `parent`: `parent.key`, or `key` at the top.
+fn child_path(parent: &str, key: &str) -> String {
+    if parent.is_empty() {
+        key.to_string()
+    } else {
+        format!("{parent}.{key}")
+    }
+}
+
+impl<'de> serde::de::DeserializeSeed<'de> for UniqueKeys<'_> {
+    type Value = ();
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> serde::de::Visitor<'de> for UniqueKeys<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, _: bool) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_str<E>(self, _: &str) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_unit<E>(self) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        let mut i = 0usize;
+        while seq
+            .next_element_seed(UniqueKeys(&format!("{}[{i}]", self.0)))?
+            .is_some()
+        {
+            i += 1;
+        }
+        Ok(())
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+        use serde::de::Error as _;
+        let mut keys = std::collections::HashSet::new();
+        while let Some(key) = map.next_key::<String>()? {
+            let path = child_path(self.0, &key);
+            if !keys.insert(key) {
+                return Err(A::Error::custom(format!("\u{0}{path}")));
+            }
+            map.next_value_seed(UniqueKeys(&path))?;
+        }
+        Ok(())
+    }
+}
+
+/// Fails when an object of the JSON text holds a key twice, naming the key's path.
+pub fn check_unique_keys(text: &str) -> Result<(), ConfigError> {
+    let mut de = serde_json::Deserializer::from_str(text);
+    match serde::de::DeserializeSeed::deserialize(UniqueKeys(""), &mut de) {
+        Ok(()) => Ok(()),
+        Err(e) => {
+            let msg = e.to_string();
+            match msg.strip_prefix('\u{0}') {
+                // serde_json appends " at line L column C" to a custom message.
+                Some(rest) => {
+                    let (path, at) = rest.split_once(" at line ").unwrap_or((rest, ""));
+                    Err(ConfigError::new(
+                        path,
+                        if at.is_empty() {
+                            "(repeated)".to_string()
+                        } else {
+                            format!("repeated at line {at}")
+                        },
+                        "duplicate key: the same field is given twice in one object (JSON \
+                         parsers keep only one of the two values); give it once",
+                    ))
+                }
+                // Syntax errors are reported by the parse that follows.
+                None => Ok(()),
+            }
+        }
+    }
+}
+
 impl Config {
-    /// Parses a config from JSON text. Unknown fields are rejected; type errors name their
-    /// top-level field. Call [`Config::validate`] for the value checks.
+    /// Parses a config from JSON text. Unknown fields and duplicate keys are rejected; type
+    /// errors name their top-level field. Call [`Config::validate`] for the value checks.
     pub fn from_json(text: &str) -> Result<Self, ConfigError> {
         let v: serde_json::Value = serde_json::from_str(text).map_err(|e| {
             ConfigError::new(
@@ -498,6 +595,7 @@ impl Config {
                 format!("not valid JSON: {e}"),
             )
         })?;
+        check_unique_keys(text)?;
         let serde_json::Value::Object(mut map) = v else {
             return Err(ConfigError::new(
                 "(file)",
@@ -540,6 +638,7 @@ impl Config {
 
     /// Reads and parses a config file.
     pub fn from_file(path: &std::path::Path) -> Result<Self, crate::ExperimentError> {
+        crate::store::check_regular(path)?;
         let text =
             std::fs::read_to_string(path).map_err(|e| crate::ExperimentError::io(path, e))?;
         Self::from_json(&text).map_err(|e| crate::ExperimentError::ConfigFile {
@@ -627,6 +726,9 @@ impl Config {
             return Err(ConfigError::new("sweep", "[]", "needs at least one entry"));
         }
         let mut points: Vec<SweepPoint> = Vec::new();
+        // (kind, weight) -> sweep point index, so that the duplicate test stays linear.
+        let mut index: std::collections::HashMap<(HypothesisRewardKind, u64), usize> =
+            std::collections::HashMap::new();
         for (i, e) in c.sweep.iter().enumerate() {
             let kind: HypothesisRewardKind = e.reward.parse().map_err(|err| {
                 ConfigError::from_core(format!("sweep[{i}]"), mdh_core::Error::from(err))
@@ -657,6 +759,16 @@ impl Config {
                 } else {
                     format!("sweep[{i}].weights[{j}]")
                 };
+                if w.abs() > MAX_WEIGHT {
+                    return Err(ConfigError::new(
+                        at,
+                        w,
+                        format!(
+                            "must be at most {MAX_WEIGHT:e}: larger weights make the tree's \
+                             values overflow"
+                        ),
+                    ));
+                }
                 let hypothesis_reward = HypothesisReward::new(kind, *w, rule)
                     .map_err(|err| ConfigError::new(at.clone(), w, err.to_string()))?;
                 let p = SweepPoint {
@@ -665,10 +777,8 @@ impl Config {
                     weight: *w,
                     hypothesis_reward,
                 };
-                if let Some(q) = points
-                    .iter()
-                    .find(|q| q.reward == p.reward && q.weight == p.weight)
-                {
+                // `+ 0.0` makes -0 and 0 one key, as `==` does.
+                if let Some(q) = index.get(&(kind, (*w + 0.0).to_bits())) {
                     return Err(ConfigError::new(
                         at,
                         if kind == HypothesisRewardKind::None {
@@ -677,12 +787,12 @@ impl Config {
                             w.to_string()
                         },
                         format!(
-                            "duplicate sweep point {} (already sweep point {})",
-                            p.label(),
-                            q.index
+                            "duplicate sweep point {} (already sweep point {q})",
+                            p.label()
                         ),
                     ));
                 }
+                index.insert((kind, (*w + 0.0).to_bits()), p.index);
                 points.push(p);
             }
         }
@@ -714,8 +824,32 @@ impl Config {
                 ));
             }
             Some(m) => m,
+            None if facts.horizon > MAX_STEPS => {
+                return Err(ConfigError::new(
+                    "max_steps",
+                    format!("omitted (the problem's horizon, {})", facts.horizon),
+                    format!(
+                        "the step limit must be at most {MAX_STEPS}: set max_steps or a shorter \
+                         horizon"
+                    ),
+                ));
+            }
             None => facts.horizon,
         };
+        let units = points.len() as u128 * c.runs as u128;
+        if units > MAX_UNITS as u128 {
+            return Err(ConfigError::new(
+                "runs",
+                c.runs,
+                format!(
+                    "{} sweep points x {} runs = {units} runs, more than the {MAX_UNITS} one \
+                     experiment may hold: split it into several configs",
+                    points.len(),
+                    c.runs
+                ),
+            ));
+        }
+        check_depth(&c.planner, facts.horizon)?;
         if c.output.trim().is_empty() {
             return Err(ConfigError::new("output", "\"\"", "must name a folder"));
         }
@@ -742,6 +876,42 @@ pub const MAX_RUNS: usize = 1_000_000;
 
 /// The most steps per episode a config may ask for.
 pub const MAX_STEPS: usize = 1_000_000;
+
+/// The most (sweep point, run) units one experiment may hold (its unit list is built up front).
+pub const MAX_UNITS: usize = 10_000_000;
+
+/// The largest weight `w` a sweep may use: with rewards per step of at most `w ln n` (negative
+/// entropy) or `w` (resolution time) over at most [`MAX_STEPS`] steps, every value stays finite.
+pub const MAX_WEIGHT: f64 = 1e9;
+
+/// The deepest tree search a config may ask for: the searches recurse once per level, on worker
+/// threads with [`mdh_sim::runner::WORKER_STACK_BYTES`] of stack.
+pub const MAX_SEARCH_DEPTH: usize = 10_000;
+
+/// Rejects a tree search that could recurse deeper than [`MAX_SEARCH_DEPTH`]: its depth cap, or,
+/// where the cap is unbounded, the problem's horizon (no search goes past a terminal state).
+fn check_depth(p: &PlannerConfig, horizon: usize) -> Result<(), ConfigError> {
+    let (field, depth) = match p {
+        PlannerConfig::Dpw(o) => ("planner.depth", o.search.depth),
+        PlannerConfig::Pomcpow(o) => ("planner.max_depth", o.search.max_depth),
+        _ => return Ok(()),
+    };
+    let effective = depth.min(horizon);
+    if effective > MAX_SEARCH_DEPTH {
+        return Err(ConfigError::new(
+            field,
+            if depth == usize::MAX {
+                format!("unbounded (the problem's horizon, {horizon})")
+            } else {
+                depth.to_string()
+            },
+            format!(
+                "the search may recurse at most {MAX_SEARCH_DEPTH} levels deep; set a smaller depth"
+            ),
+        ));
+    }
+    Ok(())
+}
 
 /// The most memory the particle beliefs of one worker's planning call may take (the real belief
 /// and one belief per tree node): 8 GiB, so that two workers fit a 24 GiB machine.

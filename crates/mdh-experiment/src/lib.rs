@@ -165,6 +165,9 @@ pub struct Outcome {
     pub summary: Option<Vec<SummaryRow>>,
     /// Files written besides the runs (summary, plots).
     pub files: Vec<PathBuf>,
+    /// Things the user should know that did not stop the command (a torn last line dropped or
+    /// not counted, runs kept beyond the config's `runs`).
+    pub notes: Vec<String>,
 }
 
 /// Loads and validates the resolved config of an output folder.
@@ -230,28 +233,38 @@ pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, Experim
         )));
     }
     std::fs::create_dir_all(&folder).map_err(|e| ExperimentError::io(&folder, e))?;
+    let cfg_path = folder.join(CONFIG_FILE);
+    store::check_regular(&cfg_path)?;
     check_folder(&folder, spec)?;
     let runs_path = folder.join(store::shard_file_name(opts.shard));
+    store::check_regular(&runs_path)?;
     let mut writer = store::LockedRuns::open(&runs_path)?;
-    if opts.fresh {
+    // Read (and check) before anything is written: a runs file that cannot be read, or that
+    // holds a record that cannot belong to this config, leaves the folder as it was.
+    let mut notes = Vec::new();
+    let existing = if opts.fresh {
         writer.truncate()?;
-    }
+        Vec::new()
+    } else {
+        let scan = store::scan_runs(&runs_path, false)?;
+        let found = scan
+            .records
+            .iter()
+            .map(|(record, line)| store::Located {
+                record: record.clone(),
+                file: runs_path.clone(),
+                line: *line,
+            })
+            .collect();
+        let existing = store::dedupe_checked(spec, found)?;
+        if scan.torn.is_some() {
+            store::scan_runs(&runs_path, true)?;
+            notes.extend(scan.torn_message(&runs_path, true));
+        }
+        existing
+    };
+    store::write_atomic(&cfg_path, &resolved_config_text(spec, &folder)?)?;
 
-    let cfg_path = folder.join(CONFIG_FILE);
-    let mut resolved = spec.config.clone();
-    resolved.output = folder.display().to_string();
-    let text = serde_json::to_string_pretty(&resolved).map_err(|e| ExperimentError::Json {
-        path: cfg_path.clone(),
-        line: 0,
-        message: e.to_string(),
-    })?;
-    store::write_atomic(&cfg_path, &(text + "\n"))?;
-
-    let found = store::read_runs(&runs_path, true)?
-        .into_iter()
-        .map(|r| (r, runs_path.clone()))
-        .collect();
-    let existing = store::dedupe_checked(spec, found)?;
     let units = opts.shard.select(&spec.units());
     let done: std::collections::BTreeSet<Unit> = existing.iter().map(RunRecord::unit).collect();
     let total = units.len();
@@ -294,7 +307,22 @@ pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, Experim
         missing: Vec::new(),
         summary,
         files,
+        notes,
     })
+}
+
+/// The `config.json` that [`run_experiment`] writes into `folder` for `spec`: the resolved config
+/// (defaults filled in) with `output` set to the folder.
+pub fn resolved_config_text(spec: &Spec, folder: &Path) -> Result<String, ExperimentError> {
+    let mut resolved = spec.config.clone();
+    resolved.output = folder.display().to_string();
+    serde_json::to_string_pretty(&resolved)
+        .map(|t| t + "\n")
+        .map_err(|e| ExperimentError::Json {
+            path: folder.join(CONFIG_FILE),
+            line: 0,
+            message: e.to_string(),
+        })
 }
 
 /// Writes `summary.csv`, `summary.md` and the plots for `records`.
@@ -314,11 +342,18 @@ pub fn finalize(
     Ok((rows, files))
 }
 
-/// Merges the shard files of a folder: checks that every (point, run) unit is present, drops
-/// duplicates, writes the complete `runs.jsonl` and the summary and plots.
+/// Merges the shard files of a folder: checks every record against the folder's config, drops
+/// duplicates, checks that every (point, run) unit the config counts is present, writes
+/// `runs.jsonl` with **every** valid run found (also runs beyond the config's `runs`, which a
+/// later, larger config of the same hash counts: nothing finished is dropped) and the summary and
+/// plots of the counted runs. `runs.jsonl` is locked while it is rewritten.
 pub fn merge(folder: &Path, registry: &Registry) -> Result<Outcome, ExperimentError> {
     let spec = load_folder_spec(folder, registry)?;
-    let records = store::read_folder_runs(folder, &spec)?;
+    let runs_path = folder.join("runs.jsonl");
+    store::check_regular(&runs_path)?;
+    let _lock = store::LockedRuns::open(&runs_path)?;
+    let (all, mut notes) = store::read_folder_all(folder, &spec)?;
+    let records = store::counted(&spec, all.clone());
     let missing = store::missing_units(&spec, &records);
     if !missing.is_empty() {
         return Err(ExperimentError::Mismatch(format!(
@@ -329,26 +364,38 @@ pub fn merge(folder: &Path, registry: &Registry) -> Result<Outcome, ExperimentEr
             store::list_units(&missing)
         )));
     }
+    if all.len() > records.len() {
+        notes.push(format!(
+            "{} runs beyond the config's {} runs per sweep point are kept in runs.jsonl (a config \
+             with more runs counts them)",
+            all.len() - records.len(),
+            spec.runs()
+        ));
+    }
     let mut text = String::new();
-    for r in &records {
+    for r in &all {
         let line = serde_json::to_string(r).map_err(|e| ExperimentError::Json {
-            path: folder.join("runs.jsonl"),
+            path: runs_path.clone(),
             line: 0,
             message: e.to_string(),
         })?;
         text.push_str(&line);
         text.push('\n');
     }
-    store::write_atomic(&folder.join("runs.jsonl"), &text)?;
-    summarised(folder, &spec, records)
+    store::write_atomic(&runs_path, &text)?;
+    let mut out = summarised(folder, &spec, records)?;
+    out.notes = notes;
+    Ok(out)
 }
 
 /// Rebuilds the summary and plots of a folder from its runs files. An unfinished sweep is
 /// summarised as it is, and [`Outcome::missing`] (and `summary.md`) say what is missing.
 pub fn report(folder: &Path, registry: &Registry) -> Result<Outcome, ExperimentError> {
     let spec = load_folder_spec(folder, registry)?;
-    let records = store::read_folder_runs(folder, &spec)?;
-    summarised(folder, &spec, records)
+    let (all, notes) = store::read_folder_all(folder, &spec)?;
+    let mut out = summarised(folder, &spec, store::counted(&spec, all))?;
+    out.notes = notes;
+    Ok(out)
 }
 
 /// Writes the summary and plots of `records` into `folder` and reports them (nothing was run).
@@ -366,5 +413,6 @@ fn summarised(
         records,
         summary: Some(rows),
         files,
+        notes: Vec::new(),
     })
 }

@@ -39,9 +39,16 @@ fn esc(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
-/// About five round tick values covering `[lo, hi]`.
+/// About five round tick values covering `[lo, hi]` (at most [`MAX_TICKS`], whatever the range:
+/// a span below the values' precision gets ticks a relative step apart).
 fn ticks(lo: f64, hi: f64) -> Vec<f64> {
-    let span = (hi - lo).abs().max(1e-12);
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let span = (hi - lo)
+        .abs()
+        .max(1e-12)
+        .max(1e-9 * lo.abs().max(hi.abs()));
     let raw = span / 5.0;
     let mag = 10f64.powf(raw.log10().floor());
     let step = [1.0, 2.0, 5.0, 10.0]
@@ -51,12 +58,15 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
         .unwrap_or(10.0 * mag);
     let mut v = (lo / step).ceil() * step;
     let mut out = Vec::new();
-    while v <= hi + 1e-9 * span {
+    while v <= hi + 1e-9 * span && out.len() < MAX_TICKS {
         out.push(if v.abs() < 1e-12 * span { 0.0 } else { v });
         v += step;
     }
     out
 }
+
+/// The most ticks an axis gets.
+const MAX_TICKS: usize = 12;
 
 fn fmt_tick(v: f64) -> String {
     if v.fract().abs() < 1e-9 {
@@ -90,9 +100,12 @@ impl Chart {
         y: (f64, f64),
         x_ticks: bool,
     ) -> Self {
+        // A degenerate range gets ends 1 (or a millionth of the values, if larger) apart.
         let pad = |(a, b): (f64, f64)| {
-            if (b - a).abs() < 1e-12 {
-                (a - 1.0, b + 1.0)
+            let size = a.abs().max(b.abs());
+            if (b - a).abs() < 1e-12 || (b - a).abs() <= 1e-9 * size {
+                let d = 1f64.max(1e-6 * size);
+                (a - d, b + d)
             } else {
                 (a, b)
             }
@@ -481,7 +494,8 @@ pub fn tradeoff_plot(spec: &Spec, rows: &[SummaryRow]) -> String {
         .iter()
         .map(|r| r.base_reward.mean + r.base_reward.sem)
         .fold(f64::NEG_INFINITY, f64::max);
-    let pad = 0.1 * (hi - lo).max(1e-6);
+    // Relative to the values too: a span of 0 at 1e17 must still give two distinct ends.
+    let pad = 0.1 * (hi - lo).max(1e-6).max(1e-6 * lo.abs().max(hi.abs()));
     let mut c = Chart::new(
         &format!("{}: base reward against success in time", spec.config.name),
         "success in time %",
@@ -549,6 +563,19 @@ mod tests {
         assert!(t.windows(2).all(|w| (w[1] - w[0] - 10.0).abs() < 1e-9));
         assert_eq!(fmt_tick(0.6000000000000001), "0.6");
         assert_eq!(fmt_tick(40.0), "40");
+        // A span below the values' precision (every base reward equal at 1e17) looped forever:
+        // the step was lost in rounding.
+        for (lo, hi) in [
+            (1e17, 1e17),
+            (1e17, 1e17 + 16.0),
+            (-1e300, 1e300),
+            (5.0, 5.0),
+        ] {
+            let t = ticks(lo, hi);
+            assert!(t.len() <= MAX_TICKS, "{lo} {hi}: {} ticks", t.len());
+            assert!(t.iter().all(|v| v.is_finite()), "{lo} {hi}: {t:?}");
+        }
+        assert!(ticks(f64::NAN, 1.0).is_empty());
     }
 
     #[test]

@@ -31,15 +31,34 @@ impl MeanSem {
                 n,
             };
         }
-        let mean = xs.iter().sum::<f64>() / n as f64;
-        let sem = if n < 2 {
-            0.0
-        } else {
-            let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-            (var / n as f64).sqrt()
-        };
+        let (mean, sem) = plain_mean_sem(xs);
+        // Values near the top of the f64 range overflow the sum or the squared deviations: then
+        // compute in units of the largest magnitude (the same numbers wherever the plain sums
+        // stay finite, so ordinary summaries keep their bits).
+        let (mean, sem) =
+            if (mean.is_finite() && sem.is_finite()) || !xs.iter().all(|x| x.is_finite()) {
+                (mean, sem)
+            } else {
+                let scale = xs.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                let scaled: Vec<f64> = xs.iter().map(|x| x / scale).collect();
+                let (m, e) = plain_mean_sem(&scaled);
+                (m * scale, e * scale)
+            };
         Self { mean, sem, n }
     }
+}
+
+/// Mean and SEM by the textbook sums (SEM 0 for fewer than two values).
+fn plain_mean_sem(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len();
+    let mean = xs.iter().sum::<f64>() / n as f64;
+    let sem = if n < 2 {
+        0.0
+    } else {
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        (var / n as f64).sqrt()
+    };
+    (mean, sem)
 }
 
 /// The summary of one sweep point.

@@ -247,7 +247,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
             run: unit.run,
             source: Box::new(e),
         })?;
-    Ok(RunRecord {
+    let record = RunRecord {
         config_hash: spec.hash.clone(),
         point: unit.point,
         label: p.label(),
@@ -258,5 +258,15 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
         metrics,
         trace,
         wall_time_s: start.elapsed().as_secs_f64(),
-    })
+    };
+    // What is stored must read back: a value that overflowed (JSON writes it as null) or an
+    // impossible index fails the run here, naming the field, instead of reaching runs.jsonl.
+    crate::store::check_record(spec, &record).map_err(|why| ExperimentError::Run {
+        point: unit.point,
+        run: unit.run,
+        source: Box::new(ExperimentError::Mismatch(format!(
+            "the run's record cannot be stored: {why}"
+        ))),
+    })?;
+    Ok(record)
 }

@@ -91,12 +91,60 @@ impl RunObserver<RunRecord, ExperimentError> for LockedRuns {
     }
 }
 
-/// Reads a JSONL file of run records. A last line without its newline that does not parse (a
-/// write torn by a killed process) is dropped and, when `repair` is set, cut from the file; any
-/// other unparsable line is an error naming the file and line.
-pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, ExperimentError> {
+/// The start of every line `runs.jsonl` holds (the first field of a serialised [`RunRecord`]): a
+/// last line that is a prefix of a record starts with (a prefix of) it.
+const RECORD_START: &[u8] = b"{\"config_hash\":\"";
+
+/// Refuses a path that exists but is not a regular file (a FIFO would block a reader, a device
+/// such as `/dev/zero` would be read until memory runs out), naming it.
+pub fn check_regular(path: &Path) -> Result<(), ExperimentError> {
+    match std::fs::metadata(path) {
+        Ok(m) if !m.is_file() => Err(ExperimentError::Mismatch(format!(
+            "{} is not a regular file (a folder, a pipe, a device or a link to one): mdh reads \
+             and writes only regular files; move it away",
+            path.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// What [`scan_runs`] found in a runs file.
+#[derive(Debug, Clone, Default)]
+pub struct RunsScan {
+    /// The records, each with its 1-based line number.
+    pub records: Vec<(RunRecord, usize)>,
+    /// A torn last line (a write cut by a killed process), not counted: its line number and
+    /// length in bytes. With `repair` it was cut from the file.
+    pub torn: Option<(usize, usize)>,
+}
+
+impl RunsScan {
+    /// A message saying what happened to the torn last line, if there was one.
+    pub fn torn_message(&self, path: &Path, repaired: bool) -> Option<String> {
+        self.torn.map(|(line, bytes)| {
+            format!(
+                "{}, line {line}: a torn last line of {bytes} bytes (a run cut while being \
+                 written) {}",
+                path.display(),
+                if repaired {
+                    "was dropped; its run is redone"
+                } else {
+                    "is not counted; `run` redoes it"
+                }
+            )
+        })
+    }
+}
+
+/// Reads a JSONL file of run records. A last line without its newline that does not parse but is
+/// the beginning of a record (a write torn by a killed process) is reported in
+/// [`RunsScan::torn`] and, when `repair` is set, cut from the file; any other unparsable line,
+/// including a last line that is not the beginning of a record, is an error naming the file and
+/// line, and nothing is cut. A path that is not a regular file is refused.
+pub fn scan_runs(path: &Path, repair: bool) -> Result<RunsScan, ExperimentError> {
+    check_regular(path)?;
     let bytes = std::fs::read(path).map_err(|e| ExperimentError::io(path, e))?;
-    let mut records = Vec::new();
+    let mut scan = RunsScan::default();
     let mut good_end = 0usize;
     let mut start = 0usize;
     let mut line_no = 0usize;
@@ -116,12 +164,12 @@ pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, Experiment
         }
         match serde_json::from_slice::<RunRecord>(text) {
             Ok(r) if complete => {
-                records.push(r);
+                scan.records.push((r, line_no));
                 good_end = end + 1;
             }
             // A complete record missing only its newline: keep it, and terminate it on repair.
             Ok(r) => {
-                records.push(r);
+                scan.records.push((r, line_no));
                 if repair {
                     let mut f = std::fs::OpenOptions::new()
                         .append(true)
@@ -132,7 +180,7 @@ pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, Experiment
                 }
                 good_end = bytes.len();
             }
-            Err(_) if !complete => {
+            Err(_) if !complete && is_record_prefix(text) => {
                 if repair {
                     let f = std::fs::OpenOptions::new()
                         .write(true)
@@ -141,19 +189,45 @@ pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, Experiment
                     f.set_len(good_end as u64)
                         .map_err(|e| ExperimentError::io(path, e))?;
                 }
+                scan.torn = Some((line_no, bytes.len() - good_end));
                 break;
             }
             Err(e) => {
+                let message = if complete {
+                    e.to_string()
+                } else {
+                    format!(
+                        "the file does not end in a run record: its last {} bytes are neither a \
+                         record nor the beginning of one (not a torn write), so nothing was cut; \
+                         fix or move the file ({e})",
+                        bytes.len() - start
+                    )
+                };
                 return Err(ExperimentError::Json {
                     path: path.to_path_buf(),
                     line: line_no,
-                    message: e.to_string(),
+                    message,
                 });
             }
         }
         start = end + 1;
     }
-    Ok(records)
+    Ok(scan)
+}
+
+/// Whether `text` can be the beginning of a serialised [`RunRecord`] cut by a killed process.
+fn is_record_prefix(text: &[u8]) -> bool {
+    let n = text.len().min(RECORD_START.len());
+    text[..n] == RECORD_START[..n]
+}
+
+/// The records of a runs file ([`scan_runs`] without the line numbers and the torn-line note).
+pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, ExperimentError> {
+    Ok(scan_runs(path, repair)?
+        .records
+        .into_iter()
+        .map(|(r, _)| r)
+        .collect())
 }
 
 /// Every `runs*.jsonl` file of a folder (sorted by name).
@@ -183,66 +257,232 @@ pub fn hashes_in(folder: &Path) -> Result<BTreeMap<String, PathBuf>, ExperimentE
     Ok(out)
 }
 
-/// Checks records (each with the file it came from) against the spec (hash, point range), keeps
-/// those with `run < runs`, and drops duplicate units (keeping the first; a duplicate with
-/// different content is an error naming both files).
+/// A record read from a runs file, with where it came from (for messages).
+#[derive(Debug, Clone)]
+pub struct Located {
+    /// The record.
+    pub record: RunRecord,
+    /// The file it was read from.
+    pub file: PathBuf,
+    /// Its 1-based line in the file (0 for a record not read from a file).
+    pub line: usize,
+}
+
+impl Located {
+    fn place(&self) -> String {
+        if self.line == 0 {
+            self.file.display().to_string()
+        } else {
+            format!("{}, line {}", self.file.display(), self.line)
+        }
+    }
+}
+
+/// Checks a record's content against the spec it claims to belong to (by its hash): its sweep
+/// point, label, reward, weight and seed; the true hypothesis and every hypothesis index and
+/// probability vector against the number of hypotheses; the step counts against the step limit
+/// and the trace; every number finite. Returns the first problem found, naming the field.
+pub fn check_record(spec: &Spec, r: &RunRecord) -> Result<(), String> {
+    let n = spec.hypotheses;
+    let Some(p) = spec.points.get(r.point) else {
+        return Err(format!(
+            "point = {} is outside the config's {} sweep points",
+            r.point,
+            spec.points.len()
+        ));
+    };
+    if r.reward != p.reward || r.weight.to_bits() != p.weight.to_bits() || r.label != p.label() {
+        return Err(format!(
+            "reward {} w={} (label {:?}) is not sweep point {}'s ({})",
+            r.reward,
+            r.weight,
+            r.label,
+            r.point,
+            p.label()
+        ));
+    }
+    let seed = mdh_sim::unit_seed(spec.config.seed, r.unit());
+    if r.seed != seed {
+        return Err(format!(
+            "seed = {} is not the unit's seed {seed} (from the config's seed)",
+            r.seed
+        ));
+    }
+    let m = &r.metrics;
+    if m.true_hypothesis >= n {
+        return Err(format!(
+            "metrics.true_hypothesis = {} must be below the number of hypotheses ({n})",
+            m.true_hypothesis
+        ));
+    }
+    if let Some(h) = spec.true_hypothesis
+        && m.true_hypothesis != h
+    {
+        return Err(format!(
+            "metrics.true_hypothesis = {} but the config fixes it to {h}",
+            m.true_hypothesis
+        ));
+    }
+    if m.steps > spec.max_steps {
+        return Err(format!(
+            "metrics.steps = {} is beyond the config's step limit {}",
+            m.steps, spec.max_steps
+        ));
+    }
+    if m.plan_changes > m.steps {
+        return Err(format!(
+            "metrics.plan_changes = {} is more than its {} steps",
+            m.plan_changes, m.steps
+        ));
+    }
+    let probs = |field: &str, v: &[f64]| -> Result<(), String> {
+        if v.len() != n {
+            return Err(format!(
+                "{field} has {} probabilities, the config {n} hypotheses",
+                v.len()
+            ));
+        }
+        match v
+            .iter()
+            .position(|x| !(x.is_finite() && (0.0..=1.0 + 1e-9).contains(x)))
+        {
+            Some(i) => Err(format!("{field}[{i}] = {} is not a probability", v[i])),
+            None => Ok(()),
+        }
+    };
+    let finite = |field: &str, x: f64| -> Result<(), String> {
+        if x.is_finite() {
+            Ok(())
+        } else {
+            Err(format!("{field} = {x} is not finite"))
+        }
+    };
+    probs("metrics.final_probs", &m.final_probs)?;
+    if let Some(v) = &m.probs_at_decision {
+        probs("metrics.probs_at_decision", v)?;
+    }
+    finite("metrics.discounted_base_reward", m.discounted_base_reward)?;
+    finite("metrics.total_base_reward", m.total_base_reward)?;
+    finite("metrics.mean_queries", m.mean_queries)?;
+    finite("metrics.mean_plan_time_s", m.mean_plan_time_s)?;
+    if let Some(d) = &m.decision {
+        if d.hypothesis >= n {
+            return Err(format!(
+                "metrics.decision.hypothesis = {} must be below the number of hypotheses ({n})",
+                d.hypothesis
+            ));
+        }
+        if d.t > m.steps {
+            return Err(format!(
+                "metrics.decision.t = {} is after the episode's {} steps",
+                d.t, m.steps
+            ));
+        }
+        finite("metrics.decision.probability", d.probability)?;
+    }
+    let want = if spec.config.record_trace { m.steps } else { 0 };
+    if r.trace.len() != want {
+        return Err(format!(
+            "trace has {} steps, expected {want} (metrics.steps {}, record_trace {})",
+            r.trace.len(),
+            m.steps,
+            spec.config.record_trace
+        ));
+    }
+    for (k, s) in r.trace.iter().enumerate() {
+        probs(&format!("trace[{k}].hypothesis_probs"), &s.hypothesis_probs)?;
+        finite(&format!("trace[{k}].base_reward"), s.base_reward)?;
+        finite(&format!("trace[{k}].plan_time_s"), s.plan_time_s)?;
+        if let Some(q) = s.root.iter().find(|q| !q.q.is_finite()) {
+            return Err(format!("trace[{k}].root: q = {} is not finite", q.q));
+        }
+    }
+    finite("wall_time_s", r.wall_time_s)
+}
+
+/// Checks records (each with where it came from) against the spec (hash, then content: see
+/// [`check_record`]) and drops duplicate units, keeping the first; a duplicate with different
+/// content is an error naming both places. Every run is kept whatever its run index: runs beyond
+/// the config's count belong to a larger experiment of the same config (the hash ignores `runs`)
+/// and are never dropped; [`counted`] picks the ones a summary counts.
 pub fn dedupe_checked(
     spec: &Spec,
-    records: Vec<(RunRecord, PathBuf)>,
+    records: Vec<Located>,
 ) -> Result<Vec<RunRecord>, ExperimentError> {
-    let mut seen: BTreeMap<Unit, (RunRecord, PathBuf)> = BTreeMap::new();
-    for (r, file) in records {
+    let mut seen: BTreeMap<Unit, Located> = BTreeMap::new();
+    for l in records {
+        let r = &l.record;
         if r.config_hash != spec.hash {
             return Err(ExperimentError::Mismatch(format!(
                 "{}: run (point {}, run {}) has config hash {} but the config's is {}: the folder \
                  holds runs of a different config (use another output folder)",
-                file.display(),
+                l.place(),
                 r.point,
                 r.run,
                 r.config_hash,
                 spec.hash
             )));
         }
-        if r.point >= spec.points.len() {
-            return Err(ExperimentError::Mismatch(format!(
-                "{}: run (point {}, run {}) is outside the config's {} sweep points",
-                file.display(),
-                r.point,
-                r.run,
-                spec.points.len()
-            )));
-        }
-        // Runs beyond the config's count belong to a larger experiment of the same config (the
-        // hash ignores `runs`): not part of this summary.
-        if r.run >= spec.config.runs {
-            continue;
-        }
         match seen.get(&r.unit()) {
-            Some((prev, prev_file)) if prev.without_timings() != r.without_timings() => {
+            Some(prev) if prev.record.without_timings() != r.without_timings() => {
                 return Err(ExperimentError::Mismatch(format!(
                     "run (point {}, run {}) appears twice with different results: in {} and in {}",
                     r.point,
                     r.run,
-                    prev_file.display(),
-                    file.display()
+                    prev.place(),
+                    l.place()
                 )));
             }
             Some(_) => {}
             None => {
-                seen.insert(r.unit(), (r, file));
+                if let Err(why) = check_record(spec, r) {
+                    return Err(ExperimentError::Mismatch(format!(
+                        "{}: run (point {}, run {}) cannot belong to this config: {why}; nothing \
+                         was rewritten (fix or remove the line)",
+                        l.place(),
+                        r.point,
+                        r.run
+                    )));
+                }
+                seen.insert(r.unit(), l);
             }
         }
     }
-    Ok(seen.into_values().map(|(r, _)| r).collect())
+    Ok(seen.into_values().map(|l| l.record).collect())
 }
 
-/// Every run of a folder's runs files, checked against `spec` and deduplicated.
-pub fn read_folder_runs(folder: &Path, spec: &Spec) -> Result<Vec<RunRecord>, ExperimentError> {
+/// The runs a summary of `spec` counts: those with `run < runs`.
+pub fn counted(spec: &Spec, records: Vec<RunRecord>) -> Vec<RunRecord> {
+    records
+        .into_iter()
+        .filter(|r| r.run < spec.runs())
+        .collect()
+}
+
+/// Every valid run of a folder's runs files, checked against `spec` and deduplicated (whatever
+/// their run index), and a note per runs file that ends in a torn line.
+pub fn read_folder_all(
+    folder: &Path,
+    spec: &Spec,
+) -> Result<(Vec<RunRecord>, Vec<String>), ExperimentError> {
     let mut all = Vec::new();
+    let mut notes = Vec::new();
     for f in run_files(folder)? {
-        all.extend(read_runs(&f, false)?.into_iter().map(|r| (r, f.clone())));
+        let scan = scan_runs(&f, false)?;
+        notes.extend(scan.torn_message(&f, false));
+        all.extend(scan.records.into_iter().map(|(record, line)| Located {
+            record,
+            file: f.clone(),
+            line,
+        }));
     }
-    dedupe_checked(spec, all)
+    Ok((dedupe_checked(spec, all)?, notes))
+}
+
+/// The runs of a folder that a summary of `spec` counts ([`read_folder_all`], then
+/// [`counted`]).
+pub fn read_folder_runs(folder: &Path, spec: &Spec) -> Result<Vec<RunRecord>, ExperimentError> {
+    Ok(counted(spec, read_folder_all(folder, spec)?.0))
 }
 
 /// The units of `spec` missing from `records`.

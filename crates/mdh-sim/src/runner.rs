@@ -112,6 +112,10 @@ impl<T: Clone, E> RunObserver<T, E> for Collector<T> {
     }
 }
 
+/// The stack of each worker thread: 64 MiB (address space, touched only as deep as a search
+/// recurses), so that a tree search thousands of levels deep does not overflow it.
+pub const WORKER_STACK_BYTES: usize = 64 << 20;
+
 /// The most worker threads [`execute`] starts: more than any machine this runs on has cores, few
 /// enough that the operating system can start them.
 pub const MAX_THREADS: usize = 1024;
@@ -143,6 +147,7 @@ where
     .min(units.len().max(1));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
+        .stack_size(WORKER_STACK_BYTES)
         .build()
         .map_err(|e| SimError::Pool(e.to_string()))?;
     let stop = std::sync::atomic::AtomicBool::new(false);

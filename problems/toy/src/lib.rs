@@ -9,6 +9,10 @@
 use mdh_core::{Actions, Error, ObservationModel, Pomdp, Update, Updater};
 use rand::{Rng, RngExt};
 
+/// The largest reward a toy action may pay: over the longest episode (a million steps) the
+/// base reward then sums to at most 1e18.
+pub const MAX_ABS_REWARD: f64 = 1e12;
+
 /// Parameters of the toy problem (embedded in configs as `problem: {"type": "toy", ...}`; with
 /// the `serde` feature, unknown fields are rejected).
 #[derive(Debug, Clone, PartialEq)]
@@ -56,9 +60,16 @@ impl ToyParams {
             .rewards
             .iter()
             .enumerate()
-            .find(|(_, r)| !r.is_finite())
+            .find(|(_, r)| !(r.is_finite() && r.abs() <= MAX_ABS_REWARD))
         {
-            return Err(Error::invalid(format!("rewards[{i}]"), r, "must be finite"));
+            return Err(Error::invalid(
+                format!("rewards[{i}]"),
+                r,
+                format!(
+                    "must be finite and at most {MAX_ABS_REWARD:e} in size (so that the sum over \
+                     the longest episode stays finite)"
+                ),
+            ));
         }
         if self.p_one.is_empty() {
             return Err(Error::invalid(
