@@ -574,22 +574,22 @@ fn check_bounds_the_effective_values() {
 
 #[test]
 fn a_deep_search_that_check_accepts_runs_without_overflowing_the_stack() {
-    // DPW 5,000 levels deep (a chain: one action, one observation child per node, no rollout)
-    // overflowed a worker thread's stack before.
+    // DPW 10,000 levels deep, the most check allows (a chain: one action, one observation child
+    // per node, no rollout); 5,000 overflowed a worker thread's stack before.
     let mut c = mdh_tests::toy_dpw_config("out", 1);
-    c["problem"]["horizon"] = json!(6_000);
+    c["problem"]["horizon"] = json!(12_000);
     c["problem"]["rewards"] = json!([1.0]);
     c["problem"]["p_one"] = json!([[0.5], [0.5], [0.5]]);
     c["sweep"] = json!([{ "reward": "none" }]);
     c["max_steps"] = json!(1);
     c["planner"] = json!({
-        "type": "dpw", "tree_queries": 5_000, "depth": 5_000, "k_state": 1.0,
+        "type": "dpw", "tree_queries": 10_000, "depth": 10_000, "k_state": 0.5,
         "alpha_state": 0.0, "rollout": { "type": "constant", "value": 0.0 }
     });
     let spec = spec_of(&c).unwrap();
     let dir = scratch("deep-search");
     let out = mdh_experiment::run_experiment(&spec, &opts(&dir, Shard::ALL, false)).unwrap();
     assert_eq!(out.records.len(), 1);
-    assert!(out.records[0].trace[0].queries >= 5_000);
+    assert!(out.records[0].trace[0].queries >= 10_000);
     let _ = std::fs::remove_dir_all(&dir);
 }

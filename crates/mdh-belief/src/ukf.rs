@@ -94,11 +94,13 @@ const CANCELLATION: f64 = 1.490_116_119_384_765_6e-8;
 /// assert!(UkfConfig { kappa: -6.0, ..cfg }.validate(6).is_err());
 /// assert!(UkfConfig { alpha: 1.5, ..cfg }.validate(6).is_err());
 /// ```
+///
+/// With `serde`, omitted fields take the [`Default`] values, as every other config block does.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
     derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields)
+    serde(deny_unknown_fields, default)
 )]
 pub struct UkfConfig {
     /// Spread of the sigma points around the mean, in `(0, 1]`.

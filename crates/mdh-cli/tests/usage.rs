@@ -142,3 +142,40 @@ fn run_never_writes_over_its_own_input_config() {
     assert_eq!(std::fs::read_to_string(&own).unwrap(), written);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn messages_and_hints_carry_the_binary_s_own_name() {
+    // An outside binary built with `main_with` is the same program under another name.
+    let dir = std::env::temp_dir().join(format!("mdh-own-name-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let tool = dir.join("my-tool");
+    std::fs::copy(env!("CARGO_BIN_EXE_mdh"), &tool).unwrap();
+    let out = dir.join("out");
+    let toy = toy();
+    let o = Command::new(&tool)
+        .args([
+            "run",
+            toy.to_str().unwrap(),
+            "--shard",
+            "1/2",
+            "--runs",
+            "1",
+            "--quiet",
+        ])
+        .args(["--output", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("run `my-tool merge"), "{stdout}");
+    let o = Command::new(&tool)
+        .args(["check", "/no/such/config.json"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).starts_with("my-tool: "), "{}", stderr(&o));
+    let o = Command::new(&tool).arg("--help").output().unwrap();
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: my-tool"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

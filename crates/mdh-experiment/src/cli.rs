@@ -126,9 +126,24 @@ fn refuse_overwriting_input(
     )))
 }
 
+/// The name this program was started as (the file name of `argv[0]`, e.g. `mdh` or an outside
+/// crate's own binary), for messages and hints; `mdh` when it cannot be told.
+pub fn program_name() -> String {
+    std::env::args_os()
+        .next()
+        .as_deref()
+        .map(Path::new)
+        .and_then(Path::file_stem)
+        .and_then(|s| s.to_str())
+        .filter(|s| !s.is_empty())
+        .unwrap_or("mdh")
+        .to_string()
+}
+
 fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
+    let bin = program_name();
     for note in &out.notes {
-        eprintln!("mdh: note: {note}");
+        eprintln!("{bin}: note: {note}");
     }
     if let Some(rows) = &out.summary {
         println!("{}", results::table(rows));
@@ -145,7 +160,7 @@ fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
     }
     if !out.missing.is_empty() {
         eprintln!(
-            "mdh: incomplete: {} of {} runs are missing from {}, e.g. {} (the summary covers the \
+            "{bin}: incomplete: {} of {} runs are missing from {}, e.g. {} (the summary covers the \
              runs that are there)",
             out.missing.len(),
             out.missing.len() + out.records.len(),
@@ -203,10 +218,11 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             );
             if out.summary.is_none() {
                 println!(
-                    "shard {shard} written to {}; run `mdh merge {}` when all shards are done",
+                    "shard {shard} written to {}; run `{} merge {}` when all shards are done",
                     out.folder
                         .join(crate::store::shard_file_name(shard))
                         .display(),
+                    program_name(),
                     out.folder.display()
                 );
             }
@@ -248,11 +264,21 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
 /// clap's message and exit 2), runs the command, prints an error with its causes and exits 1 on
 /// failure.
 pub fn main_with(registry: Registry) -> ExitCode {
-    let cli = Cli::parse();
+    use clap::{CommandFactory, FromArgMatches};
+    let bin = program_name();
+    // Help and usage messages carry the program's own name, not `mdh`.
+    let matches = Cli::command()
+        .name(&*Box::leak(bin.clone().into_boxed_str()))
+        .bin_name(bin.clone())
+        .get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     match run(cli, &registry) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            let mut msg = format!("mdh: {e}");
+            let mut msg = format!("{bin}: {e}");
             let mut source = std::error::Error::source(&e);
             // Causes already in the message (transparent wrappers) are not repeated.
             while let Some(s) = source {

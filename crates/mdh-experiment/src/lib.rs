@@ -325,7 +325,7 @@ pub fn resolved_config_text(spec: &Spec, folder: &Path) -> Result<String, Experi
         })
 }
 
-/// Writes `summary.csv`, `summary.md` and the plots for `records`.
+/// Writes `summary.csv`, `summary.md`, `runs.csv` (one row per run) and the plots for `records`.
 pub fn finalize(
     folder: &Path,
     spec: &Spec,
@@ -337,7 +337,9 @@ pub fn finalize(
     store::write_atomic(&csv, &results::to_csv(&rows)?)?;
     let missing = store::missing_units(spec, records);
     store::write_atomic(&md, &results::to_markdown(spec, &rows, missing.len()))?;
-    let mut files = vec![csv, md];
+    let per_run = folder.join("runs.csv");
+    store::write_atomic(&per_run, &results::runs_csv(records)?)?;
+    let mut files = vec![csv, md, per_run];
     files.extend(plots::write_plots(folder, spec, &rows, records)?);
     Ok((rows, files))
 }

@@ -9,7 +9,6 @@
 
 use crate::ExperimentError;
 use crate::config::{BeliefConfig, BeliefKind, ConfigError, ProblemConfig, ProblemFacts, Spec};
-use crate::record::StepRecord;
 use crate::results::Reference;
 use crate::run::{EpisodeOutput, Job, run_bmdp};
 use mdh_belief::{gm_ukf, mm_factored_pf, mm_pf};
@@ -17,7 +16,7 @@ use mdh_core::{
     DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp, ReduceBelief,
     Updater,
 };
-use mdh_sim::{EpisodeMetrics, EpisodeSetup};
+use mdh_sim::EpisodeSetup;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use std::collections::BTreeMap;
@@ -264,15 +263,15 @@ pub trait ResolvedProblem: Send + Sync {
     fn check_decision(&self, rule: &DecisionRule) -> Result<(), ConfigError>;
     /// Published results to compare with.
     fn reference(&self) -> Option<&'static Reference>;
-    /// Runs one episode of sweep point `point` of `spec` with `setup`, returning its metrics and
-    /// (when `trace`) its per-step records.
+    /// Runs one episode of sweep point `point` of `spec` with `setup`, returning its metrics,
+    /// (when `trace`) its per-step records, and its action counts.
     fn run_episode(
         &self,
         spec: &Spec,
         point: usize,
         setup: EpisodeSetup,
         trace: bool,
-    ) -> Result<(EpisodeMetrics, Vec<StepRecord>), ExperimentError>;
+    ) -> Result<EpisodeOutput, ExperimentError>;
 
     /// Checks that the problem supports the configured belief, naming `belief.type` (or
     /// `belief.factored`) and the kinds it does support.
@@ -338,7 +337,7 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
         point: usize,
         setup: EpisodeSetup,
         trace: bool,
-    ) -> Result<(EpisodeMetrics, Vec<StepRecord>), ExperimentError> {
+    ) -> Result<EpisodeOutput, ExperimentError> {
         let kind = spec.config.belief.kind();
         let build = self.beliefs.entries.get(&kind).ok_or_else(|| {
             ExperimentError::Config(ConfigError::new(

@@ -42,12 +42,16 @@ pub struct StepRecord {
     pub recoveries: usize,
 }
 
+/// How often each action was taken in an episode, by the problem's action labels.
+pub type ActionCounts = std::collections::BTreeMap<String, usize>;
+
 /// Records every step of an episode of the MDH-BMDP (POMDPs.jl's `HistoryRecorder`), with the
-/// problem's labels; records nothing when disabled.
+/// problem's labels, when enabled; counts the actions taken in any case.
 pub(crate) struct TraceRecorder<'a, M: Pomdp> {
     labels: &'a dyn Labels<M>,
     enabled: bool,
     steps: Vec<StepRecord>,
+    counts: ActionCounts,
 }
 
 impl<'a, M: Pomdp> TraceRecorder<'a, M> {
@@ -56,16 +60,22 @@ impl<'a, M: Pomdp> TraceRecorder<'a, M> {
             labels,
             enabled,
             steps: Vec::new(),
+            counts: ActionCounts::new(),
         }
     }
 
-    pub fn into_steps(self) -> Vec<StepRecord> {
-        self.steps
+    /// The recorded steps and the action counts.
+    pub fn into_parts(self) -> (Vec<StepRecord>, ActionCounts) {
+        (self.steps, self.counts)
     }
 }
 
 impl<M: Pomdp, U: Updater<Model = M>> Observer<M, MdhBmdp<U>> for TraceRecorder<'_, M> {
     fn on_step(&mut self, step: &Step<'_, M, MdhBmdp<U>>) -> Result<(), SimError> {
+        *self
+            .counts
+            .entry(self.labels.action_label(step.action))
+            .or_default() += 1;
         if !self.enabled {
             return Ok(());
         }
@@ -119,6 +129,10 @@ pub struct RunRecord {
     pub metrics: EpisodeMetrics,
     /// Per-step trace (empty when the config's `record_trace` is false).
     pub trace: Vec<StepRecord>,
+    /// How often each action was taken, by the problem's action labels (recorded whether or not
+    /// the trace is; absent in records written before it was, which then count as empty).
+    #[serde(default, skip_serializing_if = "ActionCounts::is_empty")]
+    pub action_counts: ActionCounts,
     /// Wall-clock time of the whole episode in seconds (non-deterministic).
     #[serde(default)]
     pub wall_time_s: f64,

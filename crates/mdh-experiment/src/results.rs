@@ -94,6 +94,24 @@ pub struct SummaryRow {
     pub run_seconds: f64,
     /// Success in time percent by true hypothesis (`None` where no run had that truth).
     pub success_in_time_by_truth: Vec<Option<f64>>,
+    /// Mean number of times each action was taken per run, by the problem's action labels (over
+    /// the runs that recorded their counts).
+    pub actions_per_run: std::collections::BTreeMap<String, f64>,
+}
+
+/// The mean count per run of each action over the records that hold counts.
+fn mean_action_counts(rs: &[&RunRecord]) -> std::collections::BTreeMap<String, f64> {
+    let with: Vec<_> = rs.iter().filter(|r| !r.action_counts.is_empty()).collect();
+    let mut out = std::collections::BTreeMap::new();
+    for r in &with {
+        for (a, k) in &r.action_counts {
+            *out.entry(a.clone()).or_insert(0.0) += *k as f64;
+        }
+    }
+    for v in out.values_mut() {
+        *v /= with.len() as f64;
+    }
+    out
 }
 
 /// Summarises `records` (of any order) per sweep point of `spec`.
@@ -154,6 +172,7 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
                 queries_per_step: mean(&|r| r.metrics.mean_queries),
                 run_seconds: rs.iter().map(|r| r.wall_time_s).sum(),
                 success_in_time_by_truth: by_truth,
+                actions_per_run: mean_action_counts(&rs),
             }
         })
         .collect()
@@ -183,10 +202,22 @@ pub fn to_csv(rows: &[SummaryRow]) -> Result<String, ExperimentError> {
         "plan_time_ms",
         "queries_per_step",
     ];
+    let actions = action_labels(rows.iter().flat_map(|r| r.actions_per_run.keys()));
     let bad = |e: csv::Error| ExperimentError::Mismatch(format!("summary.csv: {e}"));
-    w.write_record(header).map_err(bad)?;
+    w.write_record(
+        header
+            .iter()
+            .map(|h| h.to_string())
+            .chain(actions.iter().map(|a| format!("actions_per_run:{a}"))),
+    )
+    .map_err(bad)?;
     for r in rows {
-        w.write_record([
+        let counts = actions.iter().map(|a| {
+            r.actions_per_run
+                .get(a)
+                .map_or_else(|| "0".to_string(), f64::to_string)
+        });
+        let fields = [
             r.point.to_string(),
             r.label.clone(),
             r.reward.to_string(),
@@ -203,13 +234,99 @@ pub fn to_csv(rows: &[SummaryRow]) -> Result<String, ExperimentError> {
             r.plan_changes.sem.to_string(),
             r.plan_time_ms.to_string(),
             r.queries_per_step.to_string(),
-        ])
-        .map_err(bad)?;
+        ];
+        w.write_record(fields.into_iter().chain(counts))
+            .map_err(bad)?;
     }
     let bytes = w
         .into_inner()
         .map_err(|e| ExperimentError::Mismatch(format!("summary.csv: {e}")))?;
     String::from_utf8(bytes).map_err(|e| ExperimentError::Mismatch(format!("summary.csv: {e}")))
+}
+
+/// The distinct action labels among `labels`, sorted.
+fn action_labels<'a>(labels: impl Iterator<Item = &'a String>) -> Vec<String> {
+    let set: std::collections::BTreeSet<&String> = labels.collect();
+    set.into_iter().cloned().collect()
+}
+
+/// `runs.csv`: one row per run (sorted by sweep point and run), its metrics as columns and one
+/// column per action with the number of times the run took it, for pandas or R.
+pub fn runs_csv(records: &[RunRecord]) -> Result<String, ExperimentError> {
+    let bad = |e: csv::Error| ExperimentError::Mismatch(format!("runs.csv: {e}"));
+    let mut w = csv::WriterBuilder::new()
+        .terminator(csv::Terminator::Any(b'\n'))
+        .from_writer(Vec::new());
+    let actions = action_labels(records.iter().flat_map(|r| r.action_counts.keys()));
+    let header = [
+        "point",
+        "label",
+        "reward",
+        "weight",
+        "run",
+        "seed",
+        "true_hypothesis",
+        "steps",
+        "discounted_base_reward",
+        "total_base_reward",
+        "decided",
+        "decision_t",
+        "decided_hypothesis",
+        "decision_probability",
+        "success_in_time",
+        "success_late",
+        "plan_changes",
+        "mean_queries",
+        "mean_plan_time_s",
+        "recoveries",
+        "wall_time_s",
+    ];
+    w.write_record(
+        header
+            .iter()
+            .map(|h| h.to_string())
+            .chain(actions.iter().map(|a| format!("action:{a}"))),
+    )
+    .map_err(bad)?;
+    let mut sorted: Vec<&RunRecord> = records.iter().collect();
+    sorted.sort_by_key(|r| (r.point, r.run));
+    for r in sorted {
+        let m = &r.metrics;
+        let d = m.decision.as_ref();
+        let opt = |v: Option<String>| v.unwrap_or_default();
+        let fields = [
+            r.point.to_string(),
+            r.label.clone(),
+            r.reward.to_string(),
+            r.weight.to_string(),
+            r.run.to_string(),
+            r.seed.to_string(),
+            m.true_hypothesis.to_string(),
+            m.steps.to_string(),
+            m.discounted_base_reward.to_string(),
+            m.total_base_reward.to_string(),
+            d.is_some().to_string(),
+            opt(d.map(|d| d.t.to_string())),
+            opt(d.map(|d| d.hypothesis.to_string())),
+            opt(d.map(|d| d.probability.to_string())),
+            m.success_in_time.to_string(),
+            m.success_late.to_string(),
+            m.plan_changes.to_string(),
+            m.mean_queries.to_string(),
+            m.mean_plan_time_s.to_string(),
+            m.recoveries.to_string(),
+            r.wall_time_s.to_string(),
+        ];
+        let counts = actions
+            .iter()
+            .map(|a| r.action_counts.get(a).copied().unwrap_or(0).to_string());
+        w.write_record(fields.into_iter().chain(counts))
+            .map_err(bad)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| ExperimentError::Mismatch(format!("runs.csv: {e}")))?;
+    String::from_utf8(bytes).map_err(|e| ExperimentError::Mismatch(format!("runs.csv: {e}")))
 }
 
 /// Steps to decide as `mean (SEM)`, or `n/a` when no run decided.
@@ -265,6 +382,27 @@ pub fn to_markdown(spec: &Spec, rows: &[SummaryRow], missing: usize) -> String {
             }
         }
         s.push('\n');
+    }
+    let actions = action_labels(rows.iter().flat_map(|r| r.actions_per_run.keys()));
+    if !actions.is_empty() {
+        s.push_str("\nActions taken per run (mean):\n\n| rho_H |");
+        for a in &actions {
+            let _ = write!(s, " {a} |");
+        }
+        s.push_str("\n|---|");
+        s.push_str(&"---|".repeat(actions.len()));
+        s.push('\n');
+        for r in rows {
+            let _ = write!(s, "| {} |", r.label);
+            for a in &actions {
+                let _ = write!(
+                    s,
+                    " {:.2} |",
+                    r.actions_per_run.get(a).copied().unwrap_or(0.0)
+                );
+            }
+            s.push('\n');
+        }
     }
     s
 }
@@ -436,6 +574,7 @@ fn sample_row() -> SummaryRow {
         queries_per_step: 1000.0,
         run_seconds: 1.0,
         success_in_time_by_truth: vec![],
+        actions_per_run: Default::default(),
     }
 }
 

@@ -6,7 +6,7 @@ use crate::config::{
     BeliefConfig, ConfigError, ParticleFilterOptions, PlannerConfig, RolloutConfig, Spec,
 };
 use crate::problem::Labels;
-use crate::record::{RunRecord, StepRecord, TraceRecorder};
+use crate::record::{ActionCounts, RunRecord, StepRecord, TraceRecorder};
 use mdh_core::{
     ActionOf, Actions, ConstantValue, FixedPolicy, HypothesisReward, JointBelief, MdhBmdp,
     ObservationModel, PlanInfo, Planner, Pomdp, RandomPolicy, StateRollout, Updater,
@@ -17,8 +17,9 @@ use mdh_sim::{
     unit_seed,
 };
 
-/// What one episode produced: its metrics and its per-step trace (empty when not recorded).
-pub(crate) type EpisodeOutput = (EpisodeMetrics, Vec<StepRecord>);
+/// What one episode produced: its metrics, its per-step trace (empty when not recorded) and how
+/// often it took each action.
+pub type EpisodeOutput = (EpisodeMetrics, Vec<StepRecord>, ActionCounts);
 
 /// Everything one episode needs besides the models.
 pub(crate) struct Job<'a, M: Pomdp> {
@@ -210,7 +211,8 @@ where
     let metrics = metrics
         .into_metrics()
         .ok_or_else(|| ExperimentError::Mismatch("the episode ended without its metrics".into()))?;
-    Ok((metrics, trace.into_steps()))
+    let (steps, counts) = trace.into_parts();
+    Ok((metrics, steps, counts))
 }
 
 /// The action with index `i` of a finite action space.
@@ -239,7 +241,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
     };
     let p = &spec.points[unit.point];
     let start = std::time::Instant::now();
-    let (metrics, trace) = spec
+    let (metrics, trace, action_counts) = spec
         .problem
         .run_episode(spec, unit.point, setup, spec.config.record_trace)
         .map_err(|e| ExperimentError::Run {
@@ -257,6 +259,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
         seed,
         metrics,
         trace,
+        action_counts,
         wall_time_s: start.elapsed().as_secs_f64(),
     };
     // What is stored must read back: a value that overflowed (JSON writes it as null) or an

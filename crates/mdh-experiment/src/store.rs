@@ -397,6 +397,13 @@ pub fn check_record(spec: &Spec, r: &RunRecord) -> Result<(), String> {
             return Err(format!("trace[{k}].root: q = {} is not finite", q.q));
         }
     }
+    let taken: usize = r.action_counts.values().sum();
+    if !r.action_counts.is_empty() && taken != m.steps {
+        return Err(format!(
+            "action_counts add up to {taken} actions, but the episode took {} steps",
+            m.steps
+        ));
+    }
     finite("wall_time_s", r.wall_time_s)
 }
 

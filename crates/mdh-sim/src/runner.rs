@@ -112,9 +112,10 @@ impl<T: Clone, E> RunObserver<T, E> for Collector<T> {
     }
 }
 
-/// The stack of each worker thread: 64 MiB (address space, touched only as deep as a search
-/// recurses), so that a tree search thousands of levels deep does not overflow it.
-pub const WORKER_STACK_BYTES: usize = 64 << 20;
+/// The stack of each worker thread: 1 GiB of address space, touched only as deep as a search
+/// recurses, so that a tree search 10,000 levels deep (a DPW level of an unoptimised build takes
+/// over 13 KB of stack; the 2 MiB default overflowed below 5,000) does not overflow it.
+pub const WORKER_STACK_BYTES: usize = 1 << 30;
 
 /// The most worker threads [`execute`] starts: more than any machine this runs on has cores, few
 /// enough that the operating system can start them.
