@@ -150,3 +150,16 @@ fn the_rules_are_read_as_written() {
     assert!(r["xtask"].0.is_none());
     assert!(r["mdh-sim"].1.contains("mdh-toy"));
 }
+
+#[test]
+fn the_guide_shows_the_outside_crate_s_own_cargo_toml() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let guide = std::fs::read_to_string(root.join("docs/guide.md")).unwrap();
+    let toml = std::fs::read_to_string(root.join("tests/outside-problem/Cargo.toml")).unwrap();
+    let block = guide
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|rest| rest.split("```").next())
+        .expect("docs/guide.md has a ```toml block");
+    assert_eq!(block, toml, "docs/guide.md's Cargo.toml differs from the crate's");
+}
