@@ -89,6 +89,7 @@ fn workspace_manifests() -> Vec<PathBuf> {
     }
     out.push(root().join("xtask/Cargo.toml"));
     out.push(root().join("tests/Cargo.toml"));
+    out.push(root().join("tests/outside-problem/Cargo.toml"));
     out
 }
 
