@@ -162,5 +162,8 @@ fn the_guide_shows_the_outside_crate_s_own_cargo_toml() {
         .nth(1)
         .and_then(|rest| rest.split("```").next())
         .expect("docs/guide.md has a ```toml block");
-    assert_eq!(block, toml, "docs/guide.md's Cargo.toml differs from the crate's");
+    assert_eq!(
+        block, toml,
+        "docs/guide.md's Cargo.toml differs from the crate's"
+    );
 }

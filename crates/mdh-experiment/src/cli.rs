@@ -1,4 +1,5 @@
-//! The `mdh` command line over any [`Registry`]: `run`, `check`, `merge`, `report`.
+//! The `mdh` command line over any [`Registry`]: `run`, `check`, `merge`, `report`, `figures`,
+//! `compare`.
 //!
 //! The `mdh` binary calls [`main_with`] with the built-in problems; an outside crate calls it with
 //! its own registry and gets the same commands, files and messages for its problems.
@@ -68,6 +69,26 @@ enum Command {
     Merge {
         /// The output folder, or a config file (its `output` folder).
         folder: PathBuf,
+    },
+    /// Draw the sweep panels of an output folder's runs (the paper's Figures 2 and 3 for any
+    /// problem): the sweep over w per reward kind, the mean probability of the true hypothesis
+    /// per weight, the b_H traces per sweep point.
+    Figures {
+        /// The output folder.
+        folder: PathBuf,
+        /// Where to write the panels (default: FOLDER/figures).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Compare output folders: one table (compare.md, compare.csv) and two plots (success in
+    /// time, base reward), a row per (folder, sweep point) labelled by the folder's config name.
+    Compare {
+        /// Two or more output folders.
+        #[arg(required = true, num_args = 2..)]
+        folders: Vec<PathBuf>,
+        /// Where to write the comparison.
+        #[arg(long, default_value = "results/compare")]
+        out: PathBuf,
     },
     /// Rebuild summary.csv, summary.md and the plots from the runs of an output folder (an
     /// unfinished sweep is summarised as it is, and said to be incomplete).
@@ -249,6 +270,46 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             let out = crate::merge(&folder, registry)?;
             let spec = crate::load_folder_spec(&folder, registry)?;
             print_outcome(&spec, &out, None);
+            Ok(())
+        }
+        Command::Figures { folder, out } => {
+            let spec = crate::load_folder_spec(&folder, registry)?;
+            let (all, notes) = crate::store::read_folder_all(&folder, &spec)?;
+            let records = crate::store::counted(&spec, all);
+            for note in notes {
+                eprintln!("{}: note: {note}", program_name());
+            }
+            let out = out.unwrap_or_else(|| folder.join("figures"));
+            for f in crate::figures::write_figures(&spec, &records, &out)? {
+                println!("{}", f.display());
+            }
+            Ok(())
+        }
+        Command::Compare { folders, out } => {
+            let mut experiments = Vec::new();
+            for folder in &folders {
+                let spec = crate::load_folder_spec(folder, registry)?;
+                let records = crate::store::read_folder_runs(folder, &spec)?;
+                let mut name = spec.name().to_string();
+                // Two folders of one config are told apart by their folder names.
+                if experiments
+                    .iter()
+                    .any(|e: &crate::figures::Compared| e.name == name)
+                {
+                    name = format!("{name} ({})", folder.display());
+                }
+                experiments.push(crate::figures::Compared {
+                    name,
+                    rows: crate::summarise(&spec, &records),
+                });
+            }
+            let files = crate::figures::write_comparison(&experiments, &out)?;
+            let md = std::fs::read_to_string(&files[0])
+                .map_err(|e| ExperimentError::io(&files[0], e))?;
+            println!("{md}");
+            for f in files {
+                println!("  {}", f.display());
+            }
             Ok(())
         }
         Command::Report { folder, compare } => {

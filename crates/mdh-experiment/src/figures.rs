@@ -273,3 +273,163 @@ pub fn lines_panel(
     c.legend(&legend);
     c.finish()
 }
+
+/// The sweep panels of any experiment, written into `out`: per hypothesis reward kind in the
+/// sweep, its sweep over `w` (`sweep-KIND.svg`, Fig. 2 a, b); per positive weight, the mean
+/// probability of the true hypothesis against time (`mean-probability-w=W.svg`, Fig. 2 c); per
+/// sweep point, its runs' `b_H` traces by mode (`modes-P.svg`, Fig. 3). The last two need the
+/// runs' traces (`record_trace`). Returns the paths written.
+pub fn write_figures(
+    spec: &Spec,
+    records: &[RunRecord],
+    out: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, crate::ExperimentError> {
+    use mdh_core::HypothesisRewardKind as K;
+    std::fs::create_dir_all(out).map_err(|e| crate::ExperimentError::io(out, e))?;
+    let name = &spec.config.name;
+    let mut panels: Vec<(String, String)> = Vec::new();
+    for kind in [K::ResolutionTime, K::NegativeEntropy] {
+        if spec.points.iter().any(|p| p.reward == kind) {
+            panels.push((
+                format!("sweep-{kind}.svg"),
+                sweep_panel(
+                    &format!(
+                        "{name}: {kind} reward, sweep over w ({} runs per w)",
+                        spec.runs()
+                    ),
+                    spec,
+                    records,
+                    kind,
+                ),
+            ));
+        }
+    }
+    if records.iter().any(|r| !r.trace.is_empty()) {
+        let mut weights: Vec<f64> = spec
+            .points
+            .iter()
+            .filter(|p| p.reward != K::None)
+            .map(|p| p.weight)
+            .collect();
+        weights.sort_by(f64::total_cmp);
+        weights.dedup();
+        for w in weights {
+            panels.push((
+                format!("mean-probability-w={w}.svg"),
+                mean_probability_panel(
+                    &format!("{name}: mean probability of the true hypothesis, w = {w}"),
+                    spec,
+                    records,
+                    w,
+                ),
+            ));
+        }
+        for p in &spec.points {
+            panels.push((
+                format!("modes-{}.svg", p.index),
+                mode_traces_panel(
+                    &format!("{name}: b_H traces, {}", p.label()),
+                    spec,
+                    records,
+                    p.index,
+                ),
+            ));
+        }
+    }
+    let mut paths = Vec::new();
+    for (file, svg) in panels {
+        let path = out.join(file);
+        std::fs::write(&path, svg).map_err(|e| crate::ExperimentError::io(&path, e))?;
+        paths.push(path);
+    }
+    Ok(paths)
+}
+
+/// One experiment of a comparison: its config's name and its summary rows.
+pub struct Compared {
+    /// The experiment's name (its config's `name`).
+    pub name: String,
+    /// Its summary rows, one per sweep point.
+    pub rows: Vec<crate::SummaryRow>,
+}
+
+/// `compare.md`, `compare.csv`, `compare-success.svg` and `compare-base-reward.svg` in `out`: one
+/// table with a row per (experiment, sweep point), labelled by the experiment's name, and two
+/// grouped-bar panels (a group per sweep point label, a bar per experiment), for
+/// filter-against-filter or planner-against-baseline studies. Returns the paths written.
+pub fn write_comparison(
+    experiments: &[Compared],
+    out: &std::path::Path,
+) -> Result<Vec<std::path::PathBuf>, crate::ExperimentError> {
+    std::fs::create_dir_all(out).map_err(|e| crate::ExperimentError::io(out, e))?;
+    let labelled: Vec<crate::SummaryRow> = experiments
+        .iter()
+        .flat_map(|e| {
+            e.rows.iter().map(|r| crate::SummaryRow {
+                label: format!("{}: {}", e.name, r.label),
+                ..r.clone()
+            })
+        })
+        .collect();
+    let md = format!(
+        "# Comparison of {}\n\n{}",
+        experiments
+            .iter()
+            .map(|e| format!("`{}`", e.name))
+            .collect::<Vec<_>>()
+            .join(", "),
+        crate::results::table(&labelled)
+    );
+    // The groups: every sweep point label, in the order first met.
+    let mut groups: Vec<String> = Vec::new();
+    for r in experiments.iter().flat_map(|e| &e.rows) {
+        if !groups.contains(&r.label) {
+            groups.push(r.label.clone());
+        }
+    }
+    let bars = |f: &dyn Fn(&crate::SummaryRow) -> MeanSem| -> Vec<BarSeries> {
+        experiments
+            .iter()
+            .map(|e| BarSeries {
+                label: e.name.clone(),
+                values: groups
+                    .iter()
+                    .map(|g| e.rows.iter().find(|r| &r.label == g).map(f))
+                    .collect(),
+                color: None,
+            })
+            .collect()
+    };
+    let files = [
+        ("compare.md".to_string(), md),
+        (
+            "compare.csv".to_string(),
+            crate::results::to_csv(&labelled)?,
+        ),
+        (
+            "compare-success.svg".to_string(),
+            grouped_bars_panel(
+                "success in time (binomial SE)",
+                "success in time %",
+                &groups,
+                &bars(&crate::results::success_in_time),
+            ),
+        ),
+        (
+            "compare-base-reward.svg".to_string(),
+            grouped_bars_panel(
+                "base reward (SEM)",
+                "discounted base reward",
+                &groups,
+                &bars(&|r| r.base_reward),
+            ),
+        ),
+    ];
+    let mut paths = Vec::new();
+    for (file, text) in files {
+        let path = out.join(file);
+        crate::store::write_atomic(&path, &text)?;
+        paths.push(path);
+    }
+    Ok(paths)
+}

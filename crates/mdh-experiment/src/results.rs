@@ -629,3 +629,14 @@ mod compare_tests {
         );
     }
 }
+
+/// A row's success in time (%) with its binomial standard error `100 sqrt(p (1 - p) / n)`, for
+/// plots and comparisons.
+pub fn success_in_time(r: &SummaryRow) -> MeanSem {
+    let p = r.success_in_time_pct / 100.0;
+    MeanSem {
+        mean: r.success_in_time_pct,
+        sem: 100.0 * (p * (1.0 - p) / r.runs.max(1) as f64).sqrt(),
+        n: r.runs,
+    }
+}
