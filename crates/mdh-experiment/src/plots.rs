@@ -65,6 +65,17 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
     out
 }
 
+/// Room below the plot area for tick labels and the axis label, in px.
+const BOTTOM: f64 = 55.0;
+
+/// Room below the plot area for slanted category labels (about 17 characters), in px.
+const SLANTED_BOTTOM: f64 = 95.0;
+
+/// A sweep point's label, shortened for a crowded axis (`res. time w=50`).
+pub(crate) fn short_label(label: &str) -> String {
+    label.replace("resolution_time", "res. time")
+}
+
 /// The most ticks an axis gets.
 const MAX_TICKS: usize = 12;
 
@@ -85,12 +96,22 @@ impl Chart {
         x: (f64, f64),
         y: (f64, f64),
     ) -> Self {
-        Self::build(title, xlabel, ylabel, x, y, true)
+        Self::build(title, xlabel, ylabel, x, y, true, BOTTOM)
     }
     /// A chart whose x axis is categorical: no numeric x ticks (label the categories with
     /// [`Chart::label_below`]).
     pub(crate) fn categorical(title: &str, ylabel: &str, x: (f64, f64), y: (f64, f64)) -> Self {
-        Self::build(title, "", ylabel, x, y, false)
+        Self::build(title, "", ylabel, x, y, false, BOTTOM)
+    }
+    /// A categorical chart with room below the axis for slanted category labels
+    /// ([`Chart::slanted_label_below`]), so that many long labels do not run into each other.
+    pub(crate) fn categorical_slanted(
+        title: &str,
+        ylabel: &str,
+        x: (f64, f64),
+        y: (f64, f64),
+    ) -> Self {
+        Self::build(title, "", ylabel, x, y, false, SLANTED_BOTTOM)
     }
     fn build(
         title: &str,
@@ -99,6 +120,7 @@ impl Chart {
         x: (f64, f64),
         y: (f64, f64),
         x_ticks: bool,
+        bottom: f64,
     ) -> Self {
         // A degenerate range gets ends 1 (or a millionth of the values, if larger) apart.
         let pad = |(a, b): (f64, f64)| {
@@ -113,11 +135,11 @@ impl Chart {
         let mut c = Self {
             svg: String::new(),
             w: 720.0,
-            h: 440.0,
+            h: 385.0 + bottom,
             left: 70.0,
             right: 180.0,
             top: 40.0,
-            bottom: 55.0,
+            bottom,
             x: pad(x),
             y: pad(y),
         };
@@ -128,7 +150,8 @@ impl Chart {
              <text x=\"{tx}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{title}</text>\n",
             w = c.w,
             h = c.h,
-            tx = c.left + c.pw() / 2.0,
+            // Centred on the whole width: a long experiment name still fits.
+            tx = c.w / 2.0,
             title = esc(title)
         );
         let (x0, y0, x1, y1) = (c.left, c.top + c.ph(), c.left + c.pw(), c.top);
@@ -237,6 +260,17 @@ impl Chart {
             esc(s)
         );
     }
+    /// A category label under the axis, slanted at 40 degrees and ending under `x`, so that labels
+    /// of neighbouring categories do not overlap however many there are (up to one per 14 px).
+    pub(crate) fn slanted_label_below(&mut self, x: f64, s: &str) {
+        let (px, py) = (self.px(x), self.top + self.ph() + 14.0);
+        let _ = writeln!(
+            self.svg,
+            "<text x=\"{px:.2}\" y=\"{py:.2}\" text-anchor=\"end\" font-size=\"11\" \
+             transform=\"rotate(-40 {px:.2} {py:.2})\">{}</text>",
+            esc(s)
+        );
+    }
     pub(crate) fn error_bar(&mut self, x: f64, m: &MeanSem) {
         let (px, lo, hi) = (self.px(x), self.py(m.mean - m.sem), self.py(m.mean + m.sem));
         let _ = writeln!(
@@ -308,12 +342,11 @@ fn true_prob(r: &RunRecord, probs: &[f64]) -> f64 {
 /// Plot 1: probabilities at decision time and success rates, per sweep point.
 pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) -> String {
     let n = rows.len() as f64;
-    let mut c = Chart::new(
+    let mut c = Chart::categorical_slanted(
         &format!(
             "{}: hypothesis probabilities at decision, success rates",
             spec.config.name
         ),
-        "sweep point",
         "probability / success rate",
         (-0.5, n - 0.5),
         (0.0, 1.0),
@@ -366,15 +399,16 @@ pub fn decision_plot(spec: &Spec, rows: &[SummaryRow], records: &[RunRecord]) ->
                 c.error_bar(x0 + 0.1, v);
             }
         }
-        c.text_at(x, 0.96, &row.label, "middle");
+        c.slanted_label_below(x + 0.15, &short_label(&row.label));
     }
     let th = spec.rule.threshold();
     c.polyline(&[(-0.5, th), (n - 0.5, th)], "black", 1.5, 1.0, true);
-    c.text_at(n - 0.5, th + 0.015, &format!("1 - eps = {th}"), "end");
+    // The threshold is named in the legend: a label on the line ran into the bars.
     let legend: Vec<(String, &str)> = items
         .iter()
         .zip(COLORS)
         .map(|(s, c)| (s.to_string(), *c))
+        .chain([(format!("1 - eps = {th} (dashed)"), "black")])
         .collect();
     c.legend(&legend);
     c.finish()
@@ -503,12 +537,19 @@ pub fn tradeoff_plot(spec: &Spec, rows: &[SummaryRow]) -> String {
         (0.0, 100.0),
         (lo - pad, hi + pad),
     );
+    // Each point is marked by its sweep point index, and the legend says which is which: long
+    // labels beside the points ran into each other and into the legend.
     let mut legend = Vec::new();
     for (k, r) in rows.iter().enumerate() {
         let color = COLORS[k % COLORS.len()];
         c.error_bar(r.success_in_time_pct, &r.base_reward);
-        c.point(r.success_in_time_pct, r.base_reward.mean, color, &r.label);
-        legend.push((r.label.clone(), color));
+        c.point(
+            r.success_in_time_pct,
+            r.base_reward.mean,
+            color,
+            &r.point.to_string(),
+        );
+        legend.push((format!("{}: {}", r.point, short_label(&r.label)), color));
     }
     c.legend(&legend);
     c.finish()
