@@ -797,6 +797,20 @@ impl Config {
             }
         }
         check_planner(&c.planner, facts.actions)?;
+        if matches!(c.planner, PlannerConfig::Pomcpow(_))
+            && !problem.has_likelihood(c.belief.kind())
+        {
+            return Err(ConfigError::new(
+                "planner.type",
+                "\"pomcpow\"",
+                format!(
+                    "needs the problem's observation likelihood (ObservationModel), which {}'s {} \
+                     belief does not have: use \"dpw\"",
+                    problem.name(),
+                    c.belief.kind()
+                ),
+            ));
+        }
         check_memory(c, problem.as_ref())?;
         if c.runs < 1 {
             return Err(ConfigError::new("runs", c.runs, "must be at least 1"));

@@ -10,7 +10,7 @@
 use crate::ExperimentError;
 use crate::config::{BeliefConfig, BeliefKind, ConfigError, ProblemConfig, ProblemFacts, Spec};
 use crate::results::Reference;
-use crate::run::{EpisodeOutput, Job, run_bmdp};
+use crate::run::{EpisodeOutput, Job, run_bmdp, run_bmdp_without_likelihood};
 use mdh_belief::{gm_ukf, mm_factored_pf, mm_pf};
 use mdh_core::{
     DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp, ReduceBelief,
@@ -109,6 +109,8 @@ type EpisodeFn<M> =
 pub struct Beliefs<M: Pomdp> {
     entries: BTreeMap<BeliefKind, EpisodeFn<M>>,
     ukf_dimension: Option<usize>,
+    /// Kinds whose model has no observation likelihood (no `pomcpow` planner).
+    without_likelihood: std::collections::BTreeSet<BeliefKind>,
 }
 
 impl<M: Pomdp> Default for Beliefs<M> {
@@ -116,13 +118,15 @@ impl<M: Pomdp> Default for Beliefs<M> {
         Self {
             entries: BTreeMap::new(),
             ukf_dimension: None,
+            without_likelihood: Default::default(),
         }
     }
 }
 
 impl<M: Pomdp> Beliefs<M> {
-    /// No beliefs yet. (Every belief's episode needs the model's observation likelihood,
-    /// `ObservationModel`: the POMCPOW-style planner weights its particles by it.)
+    /// No beliefs yet. (Every belief but [`Beliefs::ukf_without_likelihood`] needs the model's
+    /// observation likelihood, `ObservationModel`: the particle filters weight by it, and so does
+    /// the POMCPOW-style planner.)
     pub fn new() -> Self {
         Self::default()
     }
@@ -130,6 +134,12 @@ impl<M: Pomdp> Beliefs<M> {
     /// The supported kinds, in a fixed order.
     pub fn kinds(&self) -> Vec<BeliefKind> {
         self.entries.keys().copied().collect()
+    }
+
+    /// Whether the model behind `kind` has an observation likelihood (what the `pomcpow` planner
+    /// needs).
+    pub fn has_likelihood(&self, kind: BeliefKind) -> bool {
+        !self.without_likelihood.contains(&kind)
     }
 
     fn with(mut self, kind: BeliefKind, f: EpisodeFn<M>) -> Self {
@@ -220,6 +230,30 @@ impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
     }
 }
 
+impl<M: Pomdp + Clone + Send + Sync + 'static> Beliefs<M> {
+    /// A UKF per hypothesis (`{"type": "ukf"}`) for a model that is a `GaussianModel<N, K>` but
+    /// has no particle likelihood (`ObservationModel`): every planner but `pomcpow`, which
+    /// weights its particles by that likelihood (a config asking for it is refused, naming
+    /// `planner.type`).
+    pub fn ukf_without_likelihood<const N: usize, const K: usize>(mut self) -> Self
+    where
+        M: GaussianModel<N, K>,
+    {
+        self.ukf_dimension = Some(N);
+        self.without_likelihood.insert(BeliefKind::Ukf);
+        self.with(
+            BeliefKind::Ukf,
+            Arc::new(|models, job| {
+                let BeliefConfig::Ukf(cfg) = &job.spec.config.belief else {
+                    return Err(job.wrong_belief("ukf"));
+                };
+                let bmdp = gm_ukf::<M, N, K>(models, *cfg, job.spec.prior.clone(), job.reward())?;
+                run_bmdp_without_likelihood(&bmdp, job, None)
+            }),
+        )
+    }
+}
+
 /// Labels and plan-change test of a problem for one episode (hypothesis 0's model at hand).
 pub(crate) trait Labels<M: Pomdp>: Sync {
     fn action_label(&self, a: &M::Action) -> String;
@@ -259,6 +293,9 @@ pub trait ResolvedProblem: Send + Sync {
     fn ukf_dimension(&self) -> Option<usize>;
     /// The size of one state in memory (for the particle filters' memory estimate).
     fn state_bytes(&self) -> usize;
+    /// Whether the model behind belief `kind` has an observation likelihood (the `pomcpow`
+    /// planner needs one).
+    fn has_likelihood(&self, kind: BeliefKind) -> bool;
     /// Checks the config's decision rule against the parameters.
     fn check_decision(&self, rule: &DecisionRule) -> Result<(), ConfigError>;
     /// Published results to compare with.
@@ -325,6 +362,9 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
     fn state_bytes(&self) -> usize {
         std::mem::size_of::<<P::Model as Pomdp>::State>()
     }
+    fn has_likelihood(&self, kind: BeliefKind) -> bool {
+        self.beliefs.has_likelihood(kind)
+    }
     fn check_decision(&self, rule: &DecisionRule) -> Result<(), ConfigError> {
         self.problem.check_decision(&self.params, rule)
     }
@@ -358,12 +398,14 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
             problem: &self.problem,
             world: &world,
         };
+        let plan_change = |t: usize, a: &_| labels.plan_change(t, a);
         let job = Job {
             spec,
             point,
             setup,
             trace,
             labels: &labels,
+            plan_change: &plan_change,
         };
         build(models, &job)
     }

@@ -28,6 +28,8 @@ pub(crate) struct Job<'a, M: Pomdp> {
     pub setup: EpisodeSetup,
     pub trace: bool,
     pub labels: &'a dyn Labels<M>,
+    /// The adapter's plan-change test (`labels.plan_change`), as the decision metrics take it.
+    pub plan_change: mdh_sim::metrics::PlanChange<'a, M::Action>,
 }
 
 impl<M: Pomdp> Job<'_, M> {
@@ -117,102 +119,146 @@ pub(crate) fn run_bmdp<U: Updater>(
 where
     U::Model: ObservationModel + Clone,
 {
-    let n = bmdp.updaters().len();
-    let truth = match job.spec.true_hypothesis {
-        Some(h) if h < n => h,
-        Some(h) => {
-            return Err(ConfigError::new(
-                "true_hypothesis",
-                h,
-                format!("must be below the number of hypotheses ({n})"),
-            )
-            .into());
-        }
-        None => mdh_sim::draw_true_hypothesis(bmdp.prior(), job.setup.seed),
+    let PlannerConfig::Pomcpow(o) = &job.spec.config.planner else {
+        return run_bmdp_without_likelihood(bmdp, job, reduce);
     };
-    let world = bmdp.updaters()[truth].model();
-    let labels = job.labels;
-    let plan_change = |t: usize, a: &_| labels.plan_change(t, a);
-    let mut observer = (
-        DecisionMetrics::new(truth, *bmdp.decision_rule(), Some(&plan_change)),
-        TraceRecorder::new(labels, job.trace),
-    );
-    let setup = &job.setup;
-    let obs = &mut observer;
+    let cfg = o.search.clone();
+    let mut episode = Episode::new(bmdp, job)?;
+    match &o.rollout {
+        RolloutConfig::Random {} => {
+            let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(RandomPolicy))?;
+            episode.run(&mut p.for_bmdp(bmdp), reduce)?
+        }
+        RolloutConfig::Fixed { action } => {
+            let a = nth_action(episode.world, *action)?;
+            let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(FixedPolicy(a)))?;
+            episode.run(&mut p.for_bmdp(bmdp), reduce)?
+        }
+        RolloutConfig::Constant { value } => {
+            let p = MdhPomcpow::from_bmdp(bmdp, cfg, ConstantValue(*value))?;
+            episode.run(&mut p.for_bmdp(bmdp), reduce)?
+        }
+    };
+    episode.finish()
+}
+
+/// [`run_bmdp`] for models without an observation likelihood (`ObservationModel`): every planner
+/// but the POMCPOW-style one, which weights its particles by that likelihood (validation names
+/// `planner.type` before a run starts; this error is the guard behind it).
+pub(crate) fn run_bmdp_without_likelihood<U: Updater>(
+    bmdp: &MdhBmdp<U>,
+    job: &Job<'_, U::Model>,
+    reduce: RootReduction<'_, U::Belief>,
+) -> Result<EpisodeOutput, ExperimentError>
+where
+    U::Model: Clone,
+{
+    let mut episode = Episode::new(bmdp, job)?;
+    let world = episode.world;
     match &job.spec.config.planner {
-        PlannerConfig::Random {} => episode(
-            world,
-            bmdp,
-            &mut RandomPlanner::new(bmdp),
-            setup,
-            obs,
-            reduce,
-        )?,
-        PlannerConfig::Fixed { action } => episode(
-            world,
-            bmdp,
-            &mut FixedPlanner::new(nth_action(world, *action)?),
-            setup,
-            obs,
-            reduce,
-        )?,
+        PlannerConfig::Random {} => episode.run(&mut RandomPlanner::new(bmdp), reduce)?,
+        PlannerConfig::Fixed { action } => {
+            episode.run(&mut FixedPlanner::new(nth_action(world, *action)?), reduce)?
+        }
         PlannerConfig::Dpw(o) => {
             let cfg = o.search.clone();
             match &o.rollout {
-                RolloutConfig::Random {} => episode(
-                    world,
-                    bmdp,
+                RolloutConfig::Random {} => episode.run(
                     &mut Dpw::new(bmdp, cfg, StateRollout(RandomPolicy))?,
-                    setup,
-                    obs,
                     reduce,
                 )?,
                 RolloutConfig::Fixed { action } => {
                     let a = nth_action(world, *action)?;
-                    episode(
-                        world,
-                        bmdp,
+                    episode.run(
                         &mut Dpw::new(bmdp, cfg, StateRollout(FixedPolicy(a)))?,
-                        setup,
-                        obs,
                         reduce,
                     )?
                 }
-                RolloutConfig::Constant { value } => episode(
-                    world,
-                    bmdp,
-                    &mut Dpw::new(bmdp, cfg, ConstantValue(*value))?,
-                    setup,
-                    obs,
-                    reduce,
-                )?,
+                RolloutConfig::Constant { value } => {
+                    episode.run(&mut Dpw::new(bmdp, cfg, ConstantValue(*value))?, reduce)?
+                }
             }
         }
-        PlannerConfig::Pomcpow(o) => {
-            let cfg = o.search.clone();
-            match &o.rollout {
-                RolloutConfig::Random {} => {
-                    let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(RandomPolicy))?;
-                    episode(world, bmdp, &mut p.for_bmdp(bmdp), setup, obs, reduce)?
-                }
-                RolloutConfig::Fixed { action } => {
-                    let a = nth_action(world, *action)?;
-                    let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(FixedPolicy(a)))?;
-                    episode(world, bmdp, &mut p.for_bmdp(bmdp), setup, obs, reduce)?
-                }
-                RolloutConfig::Constant { value } => {
-                    let p = MdhPomcpow::from_bmdp(bmdp, cfg, ConstantValue(*value))?;
-                    episode(world, bmdp, &mut p.for_bmdp(bmdp), setup, obs, reduce)?
-                }
-            }
+        PlannerConfig::Pomcpow(_) => {
+            return Err(ConfigError::new(
+                "planner.type",
+                "\"pomcpow\"",
+                "needs the problem's observation likelihood (ObservationModel), which this \
+                 belief's model does not provide",
+            )
+            .into());
         }
     };
-    let (metrics, trace) = observer;
-    let metrics = metrics
-        .into_metrics()
-        .ok_or_else(|| ExperimentError::Mismatch("the episode ended without its metrics".into()))?;
-    let (steps, counts) = trace.into_parts();
-    Ok((metrics, steps, counts))
+    episode.finish()
+}
+
+/// One episode's world, observers and setup, for any planner.
+struct Episode<'a, U: Updater> {
+    bmdp: &'a MdhBmdp<U>,
+    world: &'a U::Model,
+    setup: &'a EpisodeSetup,
+    observer: (
+        DecisionMetrics<'a, ActionOf<U>>,
+        TraceRecorder<'a, U::Model>,
+    ),
+}
+
+impl<'a, U: Updater> Episode<'a, U> {
+    /// The true hypothesis (fixed by the config or drawn from the prior with the episode's seed)
+    /// and the observers.
+    fn new(bmdp: &'a MdhBmdp<U>, job: &'a Job<'a, U::Model>) -> Result<Self, ExperimentError> {
+        let n = bmdp.updaters().len();
+        let truth = match job.spec.true_hypothesis {
+            Some(h) if h < n => h,
+            Some(h) => {
+                return Err(ConfigError::new(
+                    "true_hypothesis",
+                    h,
+                    format!("must be below the number of hypotheses ({n})"),
+                )
+                .into());
+            }
+            None => mdh_sim::draw_true_hypothesis(bmdp.prior(), job.setup.seed),
+        };
+        let labels = job.labels;
+        Ok(Self {
+            bmdp,
+            world: bmdp.updaters()[truth].model(),
+            setup: &job.setup,
+            observer: (
+                DecisionMetrics::new(truth, *bmdp.decision_rule(), Some(job.plan_change)),
+                TraceRecorder::new(labels, job.trace),
+            ),
+        })
+    }
+
+    fn run<P>(
+        &mut self,
+        planner: &mut P,
+        reduce: RootReduction<'_, U::Belief>,
+    ) -> Result<(), ExperimentError>
+    where
+        P: Planner<Belief = JointBelief<U::Belief>, Action = ActionOf<U>>,
+    {
+        episode(
+            self.world,
+            self.bmdp,
+            planner,
+            self.setup,
+            &mut self.observer,
+            reduce,
+        )?;
+        Ok(())
+    }
+
+    fn finish(self) -> Result<EpisodeOutput, ExperimentError> {
+        let (metrics, trace) = self.observer;
+        let metrics = metrics.into_metrics().ok_or_else(|| {
+            ExperimentError::Mismatch("the episode ended without its metrics".into())
+        })?;
+        let (steps, counts) = trace.into_parts();
+        Ok((metrics, steps, counts))
+    }
 }
 
 /// The action with index `i` of a finite action space.
