@@ -219,13 +219,7 @@ impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
         self.ukf_dimension = Some(N);
         self.with(
             BeliefKind::Ukf,
-            Arc::new(|models, job| {
-                let BeliefConfig::Ukf(cfg) = &job.spec.config.belief else {
-                    return Err(job.wrong_belief("ukf"));
-                };
-                let bmdp = gm_ukf::<M, N, K>(models, *cfg, job.spec.prior.clone(), job.reward())?;
-                run_bmdp(&bmdp, job, None)
-            }),
+            Arc::new(|models, job| run_bmdp(&gm_ukf_of::<M, N, K>(models, job)?, job, None)),
         )
     }
 }
@@ -244,14 +238,26 @@ impl<M: Pomdp + Clone + Send + Sync + 'static> Beliefs<M> {
         self.with(
             BeliefKind::Ukf,
             Arc::new(|models, job| {
-                let BeliefConfig::Ukf(cfg) = &job.spec.config.belief else {
-                    return Err(job.wrong_belief("ukf"));
-                };
-                let bmdp = gm_ukf::<M, N, K>(models, *cfg, job.spec.prior.clone(), job.reward())?;
-                run_bmdp_without_likelihood(&bmdp, job, None)
+                run_bmdp_without_likelihood(&gm_ukf_of::<M, N, K>(models, job)?, job, None)
             }),
         )
     }
+}
+
+/// The GM-UKF of an episode: a UKF with the config's options per hypothesis model.
+fn gm_ukf_of<M: GaussianModel<N, K>, const N: usize, const K: usize>(
+    models: Vec<M>,
+    job: &Job<'_, M>,
+) -> Result<mdh_belief::GmUkf<M, N, K>, ExperimentError> {
+    let BeliefConfig::Ukf(cfg) = &job.spec.config.belief else {
+        return Err(job.wrong_belief("ukf"));
+    };
+    Ok(gm_ukf::<M, N, K>(
+        models,
+        *cfg,
+        job.spec.prior.clone(),
+        job.reward(),
+    )?)
 }
 
 /// Labels and plan-change test of a problem for one episode (hypothesis 0's model at hand).
