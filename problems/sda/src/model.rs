@@ -4,7 +4,8 @@
 use crate::params::{MAX_SENSORS, NominalPlanRule, SdaParams, SiteParams};
 use crate::physics::{
     ForceModel, GroundSite, OrbitState, Topocentric, argument_of_latitude, circular_state,
-    eci_to_ecef, propagate, propagate_lanes, rk4_step, wrap_pi, wrap_two_pi,
+    earth_rotation, eci_to_ecef, propagate, propagate_lanes, rk4_step, rotate_to_ecef, wrap_pi,
+    wrap_two_pi,
 };
 use mdh_core::{Actions, Error, GaussianModel, ObservationModel, Pomdp, Vectorizer};
 use nalgebra::{SMatrix, SVector, Vector3};
@@ -120,6 +121,9 @@ struct Scenario {
     visible: Vec<Vec<bool>>,
     /// `plan[t][j]`: the object sensor `j` is tasked to at step `t` (measured at `(t+1) step_s`).
     plan: Vec<Vec<Option<usize>>>,
+    /// `rotation[k]`: [`earth_rotation`] at time `k * step_s` for `k` in `0..=horizon`, computed
+    /// once (every sigma point of a measurement update is observed at the same step).
+    rotation: Vec<(f64, f64)>,
     x0: OrbitState,
 }
 
@@ -329,11 +333,15 @@ impl Scenario {
                 last_observed_s,
             ),
         };
+        let rotation = (0..=horizon)
+            .map(|k| earth_rotation(k as f64 * params.step_s))
+            .collect();
         Ok(Self {
             sites,
             positions,
             visible,
             plan,
+            rotation,
             x0,
         })
     }
@@ -499,7 +507,14 @@ impl Sda {
 
     /// Range, azimuth and elevation of an OOI at ECI state `x` from sensor `j` at step time `t`.
     pub fn topocentric(&self, x: &OrbitState, t: usize, j: usize) -> Topocentric {
-        self.scenario.sites[j].observe(x, t as f64 * self.params.step_s)
+        let site = &self.scenario.sites[j];
+        match self.scenario.rotation.get(t) {
+            // the stored rotation of this step: the bits `observe` computes
+            Some(&rotation) => {
+                site.observe_ecef(&rotate_to_ecef(&Vector3::new(x[0], x[1], x[2]), rotation))
+            }
+            None => site.observe(x, t as f64 * self.params.step_s),
+        }
     }
 
     /// The noise-free dynamics over one decision step.

@@ -342,7 +342,20 @@ pub fn argument_of_latitude(x: &OrbitState) -> f64 {
 
 /// ECI position at time `t` seconds after the epoch, rotated into ECEF.
 pub fn eci_to_ecef(r: &Vector3<f64>, t: f64) -> Vector3<f64> {
-    let (s, c) = (OMEGA_EARTH * t).sin_cos();
+    rotate_to_ecef(r, earth_rotation(t))
+}
+
+/// `(sin, cos)` of Earth's rotation angle `omega_E t` at `t` seconds after the epoch: what
+/// [`eci_to_ecef`] rotates by, for callers that rotate many positions at the same time.
+pub fn earth_rotation(t: f64) -> (f64, f64) {
+    (OMEGA_EARTH * t).sin_cos()
+}
+
+/// ECI position `r` rotated into ECEF by the angle whose `(sin, cos)` is `rotation` (from
+/// [`earth_rotation`]); `eci_to_ecef(r, t)` is `rotate_to_ecef(r, earth_rotation(t))`, bit for bit.
+#[inline]
+pub fn rotate_to_ecef(r: &Vector3<f64>, rotation: (f64, f64)) -> Vector3<f64> {
+    let (s, c) = rotation;
     Vector3::new(c * r[0] + s * r[1], -s * r[0] + c * r[1], r[2])
 }
 
@@ -431,7 +444,9 @@ impl GroundSite {
 /// Wraps an angle to `(-pi, pi]`.
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::{PI, TAU};
-    let mut w = a % TAU;
+    // `a % TAU` is `a` itself, exactly, when |a| < TAU (IEEE remainder by truncation): the library
+    // call is skipped for the common case of an angle already near the range (NaN takes the call).
+    let mut w = if a.abs() < TAU { a } else { a % TAU };
     if w > PI {
         w -= TAU;
     } else if w <= -PI {
@@ -462,6 +477,33 @@ mod tests {
             }
         }
         band
+    }
+
+    /// The shortcut of [`wrap_pi`] gives the bits of the remainder it skips, on both sides of
+    /// `+-TAU`, signed zeros and non-finite values included.
+    #[test]
+    fn wrap_pi_is_the_remainder_rule() {
+        use std::f64::consts::{PI, TAU};
+        let reference = |a: f64| {
+            let mut w = a % TAU;
+            if w > PI {
+                w -= TAU;
+            } else if w <= -PI {
+                w += TAU;
+            }
+            w
+        };
+        let mut xs = vec![0.0, -0.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e300];
+        for e in [PI, TAU, 2.0 * TAU, 1e-300] {
+            for v in [e, -e] {
+                xs.extend([v, v.next_up(), v.next_down()]);
+            }
+        }
+        xs.extend((0..200_001).map(|i| (i as f64 - 100_000.0) * 2e-4));
+        for a in xs {
+            let (g, w) = (wrap_pi(a), reference(a));
+            assert!(g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()), "{a}");
+        }
     }
 
     #[test]

@@ -534,3 +534,27 @@ fn batched_mean_transitions_are_bit_identical_to_single_ones() {
         }
     }
 }
+
+/// `Sda::topocentric` (Earth's rotation stored per step) gives the bits of the site's own
+/// `observe` at that step's time (rotation computed on the spot), at every step of the horizon
+/// and past it, for states off the nominal orbit.
+#[test]
+fn topocentric_is_the_sites_observation_at_the_step_time() {
+    use mdh_core::rand::RngExt;
+    let sda = Sda::new(SdaParams::default(), 0.022).unwrap();
+    let mut rng = rng_from_seed(43);
+    let horizon = sda.params().horizon_steps;
+    for t in 0..=horizon + 3 {
+        let mut x = pos_state(&sda, t.min(horizon));
+        for v in x.iter_mut().take(3) {
+            *v *= rng.random_range(0.9..1.1);
+        }
+        for j in 0..sda.sensor_count() {
+            let got = sda.topocentric(&x, t, j);
+            let want = sda.sites()[j].observe(&x, t as f64 * sda.params().step_s);
+            assert_eq!(got.range.to_bits(), want.range.to_bits(), "t {t} j {j}");
+            assert_eq!(got.azimuth.to_bits(), want.azimuth.to_bits(), "t {t} j {j}");
+            assert_eq!(got.elevation.to_bits(), want.elevation.to_bits(), "t {t} j {j}");
+        }
+    }
+}
