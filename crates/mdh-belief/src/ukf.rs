@@ -324,6 +324,14 @@ fn symmetrise<const D: usize>(p: &mut SMatrix<f64, D, D>) {
     }
 }
 
+/// Whether every entry of `m` is finite: one pass over the contiguous entries without an early
+/// exit, which vectorises (nalgebra's element iterator, with `all`, was 40 % of the cost of a
+/// factorisation in the SDA profile).
+#[inline]
+fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
+    m.as_slice().iter().fold(true, |ok, v| ok & v.is_finite())
+}
+
 /// Cholesky factorisation of `p` with the documented jitter recovery; `p` is replaced by the
 /// jittered matrix when one was needed, and `repaired` is set.
 fn cholesky_repaired<const D: usize>(
@@ -331,7 +339,7 @@ fn cholesky_repaired<const D: usize>(
     what: &str,
     repaired: &mut bool,
 ) -> Result<Cholesky<f64, nalgebra::Const<D>>> {
-    if !p.iter().all(|v| v.is_finite()) {
+    if !all_finite(p) {
         return Err(Error::filter(format!("{what} has a non-finite entry")));
     }
     if let Some(c) = Cholesky::new(*p) {
@@ -657,8 +665,8 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
             symmetrise(&mut cov);
         }
 
-        if !(mean.iter().all(|v| v.is_finite())
-            && cov.iter().all(|v| v.is_finite())
+        if !(all_finite(&mean)
+            && all_finite(&cov)
             && log_likelihood.is_finite())
         {
             return Err(Error::filter(
