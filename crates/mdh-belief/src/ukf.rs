@@ -148,7 +148,13 @@ impl UkfConfig {
 
 /// A Gaussian belief over the filtered part `x in R^N` of the state, with the known part carried
 /// in `context`.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// A belief made by a [`Ukf`] update also keeps the lower Cholesky factor the update computed of
+/// its covariance, so that the next update, a draw or an expectation does not factorise the same
+/// matrix again. The factor is used only while `covariance` holds exactly the bits it was computed
+/// from: a caller that changes the public field gets a fresh factorisation. Equality compares the
+/// mean, covariance and context only.
+#[derive(Debug, Clone)]
 pub struct GaussianBelief<S, const N: usize> {
     /// Mean of `x`.
     pub mean: SVector<f64, N>,
@@ -157,6 +163,57 @@ pub struct GaussianBelief<S, const N: usize> {
     /// A state holding the known part of the state (and, after an update, `mean` as its filtered
     /// part).
     pub context: S,
+    factor: Option<StoredFactor<N>>,
+}
+
+/// A lower Cholesky factor and the (symmetric) matrix it factorises.
+#[derive(Debug, Clone, Copy)]
+struct StoredFactor<const N: usize> {
+    matrix: SMatrix<f64, N, N>,
+    lower: SMatrix<f64, N, N>,
+}
+
+impl<S: PartialEq, const N: usize> PartialEq for GaussianBelief<S, N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.mean == other.mean
+            && self.covariance == other.covariance
+            && self.context == other.context
+    }
+}
+
+impl<S, const N: usize> GaussianBelief<S, N> {
+    /// A belief from its mean, covariance and context (factorised when first used).
+    pub fn new(mean: SVector<f64, N>, covariance: SMatrix<f64, N, N>, context: S) -> Self {
+        Self {
+            mean,
+            covariance,
+            context,
+            factor: None,
+        }
+    }
+
+    /// The lower Cholesky factor of the symmetrised covariance `p` with the documented jitter
+    /// recovery (`p` replaced by the jittered matrix when one was needed): the stored factor when
+    /// `p` has exactly the bits it factorises (what a factorisation of `p` gives, since that one
+    /// succeeded without jitter), else a new factorisation.
+    fn lower_factor(
+        &self,
+        p: &mut SMatrix<f64, N, N>,
+        what: &str,
+        repaired: &mut bool,
+    ) -> Result<SMatrix<f64, N, N>> {
+        if let Some(f) = &self.factor {
+            let same = p
+                .as_slice()
+                .iter()
+                .zip(f.matrix.as_slice())
+                .fold(true, |ok, (a, b)| ok & (a.to_bits() == b.to_bits()));
+            if same {
+                return Ok(f.lower);
+            }
+        }
+        Ok(cholesky_repaired(p, what, repaired)?.l())
+    }
 }
 
 /// `2N + 1` points of dimension `D` on the stack; see the module documentation.
@@ -599,10 +656,10 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
         // --- predict --------------------------------------------------------------------------
         let mut p = b.covariance;
         symmetrise(&mut p);
-        let chol = cholesky_repaired(&mut p, "prior covariance", &mut repaired)?;
+        let l = b.lower_factor(&mut p, "prior covariance", &mut repaired)?;
         let mut xs_buf: Points<N, N> = [[SVector::zeros(); N]; 3];
         let xs = &mut xs_buf.as_flattened_mut()[..k_points];
-        self.fill_sigma_points(&b.mean, &chol.l(), xs);
+        self.fill_sigma_points(&b.mean, &l, xs);
 
         let mut ys_buf: Points<N, N> = [[SVector::zeros(); N]; 3];
         let ys = &mut ys_buf.as_flattened_mut()[..k_points];
@@ -665,10 +722,7 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
             symmetrise(&mut cov);
         }
 
-        if !(all_finite(&mean)
-            && all_finite(&cov)
-            && log_likelihood.is_finite())
-        {
+        if !(all_finite(&mean) && all_finite(&cov) && log_likelihood.is_finite()) {
             return Err(Error::filter(
                 "the UKF update produced a non-finite mean, covariance or log-likelihood",
             ));
@@ -678,14 +732,16 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
                 "the model's reward gave a non-finite expected reward ({expected_reward})"
             )));
         }
-        // The posterior must itself be factorisable, so that sampling and the next update work.
-        cholesky_repaired(&mut cov, "posterior covariance", &mut repaired)?;
+        // The posterior must itself be factorisable, so that sampling and the next update work;
+        // its factor is kept for them.
+        let lower = cholesky_repaired(&mut cov, "posterior covariance", &mut repaired)?.l();
         let context = m.finish(next0, &mean);
         Ok(Update {
             belief: GaussianBelief {
                 mean,
                 covariance: cov,
                 context,
+                factor: Some(StoredFactor { matrix: cov, lower }),
             },
             log_marginal_likelihood: log_likelihood,
             expected_reward,
@@ -750,11 +806,7 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
         let context = self
             .model
             .with_state_vector(&self.model.initial_context(), &mean);
-        Ok(GaussianBelief {
-            mean,
-            covariance,
-            context,
-        })
+        Ok(GaussianBelief::new(mean, covariance, context))
     }
 
     fn update<R: Rng + ?Sized>(
@@ -774,10 +826,10 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
         let mut p = b.covariance;
         symmetrise(&mut p);
         let mut repaired = false;
-        let x = match cholesky_repaired(&mut p, "covariance", &mut repaired) {
-            Ok(c) => {
+        let x = match b.lower_factor(&mut p, "covariance", &mut repaired) {
+            Ok(l) => {
                 let z = SVector::<f64, N>::from_fn(|_, _| rng.sample(StandardNormal));
-                b.mean + c.l() * z
+                b.mean + l * z
             }
             Err(_) => b.mean,
         };
@@ -791,12 +843,12 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
         let mut p = b.covariance;
         symmetrise(&mut p);
         let mut repaired = false;
-        let Ok(c) = cholesky_repaired(&mut p, "covariance", &mut repaired) else {
+        let Ok(l) = b.lower_factor(&mut p, "covariance", &mut repaired) else {
             return f(&self.model.with_state_vector(&b.context, &b.mean));
         };
         let mut xs_buf: Points<N, N> = [[SVector::zeros(); N]; 3];
         let xs = &mut xs_buf.as_flattened_mut()[..2 * N + 1];
-        self.fill_sigma_points(&b.mean, &c.l(), xs);
+        self.fill_sigma_points(&b.mean, &l, xs);
         xs.iter()
             .zip(self.mean_weights())
             .map(|(x, w)| w * f(&self.model.with_state_vector(&b.context, x)))
@@ -840,11 +892,7 @@ impl<P: KalmanModel<N, M>, const N: usize, const M: usize> Filter for Ukf<P, N, 
     fn init<R: Rng + ?Sized>(&self, _rng: &mut R) -> Result<Self::Belief> {
         let (mean, covariance, context) = self.model.prior();
         validate_prior(&mean, &covariance)?;
-        Ok(GaussianBelief {
-            mean,
-            covariance,
-            context,
-        })
+        Ok(GaussianBelief::new(mean, covariance, context))
     }
 
     /// The unscented prediction: sigma points through `fx`, plus `Q`.
@@ -955,5 +1003,83 @@ mod tests {
         assert!(cholesky_repaired(&mut q, "q", &mut repaired).is_err());
         let mut neg = SMatrix::<f64, 2, 2>::new(-1.0, 0.0, 0.0, -1.0);
         assert!(cholesky_repaired(&mut neg, "neg", &mut repaired).is_err());
+    }
+
+    /// A pendulum-like 2-D model with a range measurement: nonlinear in both steps, so that every
+    /// rounding of a factorisation shows in the results.
+    struct Swing;
+
+    impl KalmanModel<2, 1> for Swing {
+        type Context = ();
+        type Action = ();
+        type Observation = f64;
+        fn prior(&self) -> (SVector<f64, 2>, SMatrix<f64, 2, 2>, ()) {
+            let p = SMatrix::<f64, 2, 2>::new(0.3, 0.05, 0.05, 0.2);
+            (SVector::<f64, 2>::new(0.7, -0.2), p, ())
+        }
+        fn fx(&self, _: &(), x: &SVector<f64, 2>, _: &()) -> SVector<f64, 2> {
+            SVector::<f64, 2>::new(x[0] + 0.1 * x[1], x[1] - 0.1 * x[0].sin())
+        }
+        fn next_context(&self, _: &(), _: &SVector<f64, 2>, _: &()) {}
+        fn q(&self, _: &(), _: &SVector<f64, 2>, _: &()) -> SMatrix<f64, 2, 2> {
+            SMatrix::<f64, 2, 2>::identity() * 1e-3
+        }
+        fn z_count(&self, _: &(), _: &f64) -> usize {
+            1
+        }
+        fn z(&self, _: &(), z: &f64, _: usize) -> SVector<f64, 1> {
+            SVector::<f64, 1>::new(*z)
+        }
+        fn hx(&self, _: &(), x: &SVector<f64, 2>, _: &(), _: &f64, _: usize) -> SVector<f64, 1> {
+            SVector::<f64, 1>::new((1.0 + x[0] * x[0] + x[1] * x[1]).sqrt())
+        }
+        fn r(&self, _: &(), _: &f64, _: usize) -> SMatrix<f64, 1, 1> {
+            SMatrix::<f64, 1, 1>::new(0.05)
+        }
+    }
+
+    fn bits<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<u64> {
+        m.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// An updated belief's stored factor gives the bits a fresh factorisation gives, in the next
+    /// step and as the factor itself; and once the public covariance is changed, the stale factor is not used.
+    #[test]
+    fn the_stored_factor_is_the_fresh_one_and_is_dropped_when_the_covariance_changes() {
+        let ukf = Ukf::new(Swing, UkfConfig::default()).unwrap();
+        let mut rng = mdh_core::rng_from_seed(7);
+        let mut b = ukf.init(&mut rng).unwrap();
+        for (i, z) in [1.3, 1.1, 1.25, 1.4, 1.2].into_iter().enumerate() {
+            let stored = ukf.step(&b, &(), &z, &mut rng).unwrap().belief;
+            assert!(stored.factor.is_some());
+            let fresh = GaussianBelief::new(stored.mean, stored.covariance, ());
+            let (a, c) = (
+                ukf.step(&stored, &(), &z, &mut rng).unwrap(),
+                ukf.step(&fresh, &(), &z, &mut rng).unwrap(),
+            );
+            assert_eq!(bits(&a.belief.mean), bits(&c.belief.mean), "step {i}");
+            assert_eq!(bits(&a.belief.covariance), bits(&c.belief.covariance));
+            assert_eq!(
+                a.log_marginal_likelihood.to_bits(),
+                c.log_marginal_likelihood.to_bits()
+            );
+            let (la, lc) = (
+                stored.lower_factor(&mut stored.covariance.clone(), "p", &mut false),
+                fresh.lower_factor(&mut fresh.covariance.clone(), "p", &mut false),
+            );
+            assert_eq!(bits(&la.unwrap()), bits(&lc.unwrap()));
+
+            // a caller scales the covariance: the update must factorise the new matrix
+            let mut changed = stored.clone();
+            changed.covariance *= 4.0;
+            let want = GaussianBelief::new(changed.mean, changed.covariance, ());
+            let (g, w) = (
+                ukf.step(&changed, &(), &z, &mut rng).unwrap(),
+                ukf.step(&want, &(), &z, &mut rng).unwrap(),
+            );
+            assert_eq!(bits(&g.belief.covariance), bits(&w.belief.covariance));
+            assert_ne!(bits(&g.belief.covariance), bits(&a.belief.covariance));
+            b = stored;
+        }
     }
 }

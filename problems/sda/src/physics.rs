@@ -502,7 +502,10 @@ mod tests {
         xs.extend((0..200_001).map(|i| (i as f64 - 100_000.0) * 2e-4));
         for a in xs {
             let (g, w) = (wrap_pi(a), reference(a));
-            assert!(g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()), "{a}");
+            assert!(
+                g.to_bits() == w.to_bits() || (g.is_nan() && w.is_nan()),
+                "{a}"
+            );
         }
     }
 

@@ -554,7 +554,11 @@ fn topocentric_is_the_sites_observation_at_the_step_time() {
             let want = sda.sites()[j].observe(&x, t as f64 * sda.params().step_s);
             assert_eq!(got.range.to_bits(), want.range.to_bits(), "t {t} j {j}");
             assert_eq!(got.azimuth.to_bits(), want.azimuth.to_bits(), "t {t} j {j}");
-            assert_eq!(got.elevation.to_bits(), want.elevation.to_bits(), "t {t} j {j}");
+            assert_eq!(
+                got.elevation.to_bits(),
+                want.elevation.to_bits(),
+                "t {t} j {j}"
+            );
         }
     }
 }
