@@ -122,8 +122,9 @@ impl ParticleFilterConfig {
 
 /// A weighted particle belief: states `s_j` with normalised weights `w_j`.
 ///
-/// The cumulative weights are cached when the belief is built, so that drawing a state is a binary
-/// search with no allocation.
+/// The cumulative weights are not stored (8 bytes per particle less in every belief of a search
+/// tree): they are recomputed, in order and with the same rounding as a stored table would have,
+/// by the few operations that need them (drawing, resampling), with no allocation.
 ///
 /// ```
 /// use mdh_belief::ParticleBelief;
@@ -137,9 +138,80 @@ impl ParticleFilterConfig {
 pub struct ParticleBelief<S> {
     particles: Vec<S>,
     weights: Vec<f64>,
-    /// Running sums of `weights`; every entry from the last positive weight on is exactly 1.
-    cumulative: Vec<f64>,
+    /// How the cumulative weights follow from `weights`.
+    cumulative: Cumulative,
     ess: f64,
+}
+
+/// The rule for the cumulative weights `c_j` of a [`ParticleBelief`] (see [`Cursor`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Cumulative {
+    /// Equal weights `w = 1/n`: `c_j = (j + 1) w`, the last exactly 1.
+    Uniform,
+    /// Running sums of the normalised weights in order, exactly 1 from the last positive weight
+    /// on (so a draw `u` in `[0, 1)` never runs past the table or lands on a trailing zero-weight
+    /// particle).
+    Sums {
+        /// Index of the last positive weight.
+        last_positive: usize,
+    },
+}
+
+/// A forward walk through the cumulative weights of a belief: [`index`](Self::index) gives, for
+/// non-decreasing `u`, the first particle whose `c_j > u` (the last particle if none), which is
+/// the inverse of the cumulative distribution. One pass over the weights for any number of
+/// sorted draws.
+struct Cursor<'a> {
+    weights: &'a [f64],
+    rule: Cumulative,
+    /// The current index and its cumulative weight.
+    k: usize,
+    c: f64,
+    /// The running sum of the weights up to `k`.
+    acc: f64,
+    /// `1 / n`, the equal weight of [`Cumulative::Uniform`].
+    inv_n: f64,
+}
+
+impl<'a> Cursor<'a> {
+    fn new<S>(b: &'a ParticleBelief<S>) -> Self {
+        let mut cursor = Self {
+            weights: &b.weights,
+            rule: b.cumulative,
+            k: 0,
+            c: 0.0,
+            acc: 0.0,
+            inv_n: 1.0 / b.weights.len().max(1) as f64,
+        };
+        if !b.weights.is_empty() {
+            cursor.c = cursor.at(0);
+        }
+        cursor
+    }
+
+    /// `c_k`, with `acc` advanced to include weight `k` (called for k = 0, 1, 2, ... in order).
+    #[inline]
+    fn at(&mut self, k: usize) -> f64 {
+        let n = self.weights.len();
+        self.acc += self.weights[k];
+        match self.rule {
+            Cumulative::Uniform if k + 1 == n => 1.0,
+            Cumulative::Uniform => (k + 1) as f64 * self.inv_n,
+            Cumulative::Sums { last_positive } if k >= last_positive => 1.0,
+            Cumulative::Sums { .. } => self.acc,
+        }
+    }
+
+    /// The first index from the current one on whose cumulative weight exceeds `u` (the last
+    /// index if none).
+    #[inline]
+    fn index(&mut self, u: f64) -> usize {
+        while self.k + 1 < self.weights.len() && self.c <= u {
+            self.k += 1;
+            self.c = self.at(self.k);
+        }
+        self.k
+    }
 }
 
 impl<S> ParticleBelief<S> {
@@ -150,14 +222,10 @@ impl<S> ParticleBelief<S> {
         let n = states.len();
         let w = 1.0 / n.max(1) as f64;
         let weights = vec![w; n];
-        let mut cumulative: Vec<f64> = (1..=n).map(|j| j as f64 * w).collect();
-        if let Some(last) = cumulative.last_mut() {
-            *last = 1.0;
-        }
         Self {
             particles: states,
             weights,
-            cumulative,
+            cumulative: Cumulative::Uniform,
             ess: n as f64,
         }
     }
@@ -185,7 +253,7 @@ impl<S> ParticleBelief<S> {
         let mut b = Self {
             particles: states,
             weights,
-            cumulative: Vec::new(),
+            cumulative: Cumulative::Uniform,
             ess: 0.0,
         };
         if !b.normalise() {
@@ -198,33 +266,25 @@ impl<S> ParticleBelief<S> {
         Ok(b)
     }
 
-    /// Normalises `weights` in place and rebuilds the cumulative table and the ESS. Returns false
-    /// (leaving the weights untouched) when their sum is not positive and finite.
+    /// Normalises `weights` in place and sets the cumulative rule ([`Cumulative::Sums`]) and the
+    /// ESS. Returns false (leaving the weights untouched) when their sum is not positive and
+    /// finite.
     fn normalise(&mut self) -> bool {
         let sum: f64 = self.weights.iter().sum();
         if !(sum > 0.0 && sum.is_finite()) {
             return false;
         }
         let inv = 1.0 / sum;
-        let mut acc = 0.0;
         let mut sq = 0.0;
         let mut last_positive = 0;
-        self.cumulative.clear();
-        self.cumulative.reserve(self.weights.len());
         for (j, w) in self.weights.iter_mut().enumerate() {
             *w *= inv;
-            acc += *w;
             sq += *w * *w;
             if *w > 0.0 {
                 last_positive = j;
             }
-            self.cumulative.push(acc);
         }
-        // Exactly 1 from the last positive weight on: a draw u in [0, 1) then never runs past the
-        // table and never lands on a trailing zero-weight particle.
-        for c in &mut self.cumulative[last_positive..] {
-            *c = 1.0;
-        }
+        self.cumulative = Cumulative::Sums { last_positive };
         self.ess = 1.0 / sq;
         true
     }
@@ -256,13 +316,11 @@ impl<S> ParticleBelief<S> {
 
     /// Index of the particle selected by `u` in `[0, 1)` (inverse of the cumulative weights).
     fn index_of(&self, u: f64) -> usize {
-        self.cumulative
-            .partition_point(|&c| c <= u)
-            .min(self.particles.len().saturating_sub(1))
+        Cursor::new(self).index(u)
     }
 
-    /// Draws a particle with probability `w_j` (binary search in the cached cumulative weights; no
-    /// allocation). `None` when the belief is empty.
+    /// Draws a particle with probability `w_j` (a scan of the cumulative weights; no allocation).
+    /// `None` when the belief is empty.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> Option<&S> {
         if self.particles.is_empty() {
             return None;
@@ -280,8 +338,10 @@ impl<S> ParticleBelief<S> {
         if self.particles.is_empty() || n == 0 {
             return Self::uniform(Vec::new());
         }
+        // the points (j + 1/2) / n increase, so one forward walk finds them all
+        let mut cursor = Cursor::new(self);
         let states = (0..n)
-            .map(|j| self.particles[self.index_of((0.5 + j as f64) / n as f64)].clone())
+            .map(|j| self.particles[cursor.index((0.5 + j as f64) / n as f64)].clone())
             .collect();
         Self::uniform(states)
     }
@@ -503,7 +563,7 @@ impl<P: ParticleModel> Filter for ParticleFilter<P> {
         Ok(ParticleBelief {
             particles: out.particles,
             weights: b.weights.clone(),
-            cumulative: b.cumulative.clone(),
+            cumulative: b.cumulative,
             ess: b.ess,
         })
     }
@@ -679,13 +739,9 @@ pub(crate) fn select_ancestors<S, R: Rng + ?Sized>(
         // only moves forward through the cumulative table.
         let inv_n = 1.0 / n as f64;
         let u0: f64 = rng.random();
-        let mut k = 0;
+        let mut cursor = Cursor::new(b);
         for j in 0..n {
-            let u = (u0 + j as f64) * inv_n;
-            while k + 1 < n && b.cumulative[k] <= u {
-                k += 1;
-            }
-            ancestors.push(k);
+            ancestors.push(cursor.index((u0 + j as f64) * inv_n));
         }
     } else {
         ancestors.extend(0..n);
@@ -699,7 +755,7 @@ pub(crate) struct Propagated<S> {
     resampled: bool,
     inv_n: f64,
     particles: Vec<S>,
-    /// `ln p(o | s_j, a, s'_j)`, or -inf where unusable; later the posterior's cumulative table.
+    /// `ln p(o | s_j, a, s'_j)`, or -inf where unusable.
     ll: Vec<f64>,
     expected_reward: f64,
     /// The largest log-likelihood among particles with positive prior weight.
@@ -779,7 +835,7 @@ impl<S> Propagated<S> {
             let mut belief = ParticleBelief {
                 particles,
                 weights: (0..n).map(prior_weight).collect(),
-                cumulative: ll,
+                cumulative: Cumulative::Uniform,
                 ess: 0.0,
             };
             if !belief.normalise() {
@@ -829,10 +885,9 @@ impl<S> Propagated<S> {
         let mut belief = ParticleBelief {
             particles,
             weights,
-            cumulative: ll,
+            cumulative: Cumulative::Uniform,
             ess: 0.0,
         };
-        // Reuses the log-likelihood buffer for the cumulative table.
         if !belief.normalise() || !log_marginal_likelihood.is_finite() {
             return Err(Error::filter(format!(
                 "posterior weights could not be normalised (ln p(o) = {log_marginal_likelihood})"
@@ -855,12 +910,92 @@ mod tests {
     fn uniform_belief_tables() {
         let b = ParticleBelief::uniform(vec![1, 2, 3, 4]);
         assert_eq!(b.weights(), &[0.25; 4]);
-        assert_eq!(b.cumulative, vec![0.25, 0.5, 0.75, 1.0]);
+        assert_eq!(stored_table(&b), vec![0.25, 0.5, 0.75, 1.0]);
+        let mut cursor = Cursor::new(&b);
+        let walked: Vec<f64> = std::iter::once(cursor.c)
+            .chain((1..4).map(|k| cursor.at(k)))
+            .collect();
+        assert_eq!(walked, vec![0.25, 0.5, 0.75, 1.0]);
         assert_eq!(b.effective_sample_size(), 4.0);
         assert_eq!(b.index_of(0.0), 0);
         assert_eq!(b.index_of(0.2499), 0);
         assert_eq!(b.index_of(0.25), 1);
         assert_eq!(b.index_of(0.999_999), 3);
+    }
+
+    /// The cumulative table as it was stored before (running sums of the normalised weights,
+    /// exactly 1 from the last positive one on; `(j + 1) / n` products for a uniform belief).
+    fn stored_table(b: &ParticleBelief<u32>) -> Vec<f64> {
+        let n = b.len();
+        let mut table: Vec<f64> = match b.cumulative {
+            Cumulative::Uniform => (1..=n).map(|j| j as f64 * (1.0 / n as f64)).collect(),
+            Cumulative::Sums { .. } => {
+                let mut acc = 0.0;
+                b.weights
+                    .iter()
+                    .map(|w| {
+                        acc += w;
+                        acc
+                    })
+                    .collect()
+            }
+        };
+        let from = match b.cumulative {
+            Cumulative::Uniform => n - 1,
+            Cumulative::Sums { .. } => b.weights.iter().rposition(|w| *w > 0.0).unwrap(),
+        };
+        for c in &mut table[from..] {
+            *c = 1.0;
+        }
+        table
+    }
+
+    /// The forward walk gives the stored table's bits and its binary-search inverse for every
+    /// draw, sorted or single, on random beliefs with zero weights (leading, inner, trailing).
+    #[test]
+    fn the_cursor_is_the_stored_table() {
+        use rand::RngExt;
+        let mut rng = mdh_core::rng_from_seed(17);
+        for case in 0..300 {
+            let n = 1 + case % 40;
+            let states: Vec<u32> = (0..n as u32).collect();
+            let b = if case % 7 == 0 {
+                ParticleBelief::uniform(states)
+            } else {
+                let w = (0..n)
+                    .map(|j| {
+                        if (j + case) % 4 == 0 {
+                            0.0
+                        } else {
+                            rng.random::<f64>()
+                        }
+                    })
+                    .collect();
+                match ParticleBelief::from_weighted(states, w) {
+                    Ok(b) => b,
+                    Err(_) => continue,
+                }
+            };
+            let table = stored_table(&b);
+            let mut fresh = Cursor::new(&b);
+            let mut got = vec![fresh.c.to_bits()];
+            for k in 1..n {
+                got.push(fresh.at(k).to_bits());
+            }
+            assert_eq!(got, table.iter().map(|c| c.to_bits()).collect::<Vec<_>>());
+            let inverse = |u: f64| table.partition_point(|&c| c <= u).min(n - 1);
+            let mut us: Vec<f64> = (0..50).map(|_| rng.random::<f64>()).collect();
+            us.extend(table.iter().flat_map(|&c| [c, c.next_down(), c.next_up()]));
+            us.retain(|u| (0.0..1.0).contains(u));
+            for &u in &us {
+                assert_eq!(b.index_of(u), inverse(u), "case {case} u {u}");
+            }
+            us.sort_by(f64::total_cmp);
+            let mut walk = Cursor::new(&b);
+            for &u in &us {
+                assert_eq!(walk.index(u), inverse(u), "case {case} sorted u {u}");
+            }
+        }
     }
 
     #[test]
