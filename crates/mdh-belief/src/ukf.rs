@@ -194,8 +194,8 @@ impl<S, const N: usize> GaussianBelief<S, N> {
 
     /// The lower Cholesky factor of the symmetrised covariance `p` with the documented jitter
     /// recovery (`p` replaced by the jittered matrix when one was needed): the stored factor when
-    /// `p` has exactly the bits it factorises (what a factorisation of `p` gives, since that one
-    /// succeeded without jitter), else a new factorisation.
+    /// `p` has exactly the bits of the matrix it factorises (which a factorisation of `p` would
+    /// factorise at the first try, with the same result), else a new factorisation.
     fn lower_factor(
         &self,
         p: &mut SMatrix<f64, N, N>,
