@@ -37,7 +37,7 @@ struct Done {
     folder: PathBuf,
 }
 
-fn root() -> PathBuf {
+pub(crate) fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .map(Path::to_path_buf)
@@ -405,7 +405,7 @@ fn planners(args: &[String]) -> Result<(), String> {
 }
 
 /// Replaces the text between the `<!-- name -->` and `<!-- /name -->` lines of a doc.
-fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), String> {
+pub(crate) fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), String> {
     let old = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let (start, end) = (format!("<!-- {name} -->\n"), format!("<!-- /{name} -->"));
     let (Some(i), Some(j)) = (old.find(&start), old.find(&end)) else {
@@ -444,7 +444,7 @@ fn stored_rows(config: &Path) -> Result<Done, String> {
 }
 
 /// The value of a `--threads` option.
-fn threads_value(v: Option<&String>) -> Result<usize, String> {
+pub(crate) fn threads_value(v: Option<&String>) -> Result<usize, String> {
     v.and_then(|n| n.parse().ok())
         .ok_or_else(|| "--threads needs a number".to_string())
 }
@@ -759,7 +759,7 @@ const PAPER_CONFIGS: &[(&str, &str)] = &[
 ];
 
 /// The 1-minute load average, as the machine's load at the start of a run ("unknown" off Linux).
-fn load_average() -> String {
+pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .ok()
         .and_then(|s| s.split_whitespace().next().map(str::to_string))
@@ -777,7 +777,10 @@ pub fn main(args: &[String]) -> Result<(), String> {
     if args.first().map(String::as_str) == Some("tree-particles") {
         return tree_particles(&args[1..]);
     }
-    let usage = "usage: cargo xtask experiment paper|vdptrack|sda [--quick] [--threads N] [--fresh] | figures [...] | planners [...] | tree-particles [...]";
+    if args.first().map(String::as_str) == Some("calibration") {
+        return crate::calibration::main(&args[1..]);
+    }
+    let usage = "usage: cargo xtask experiment paper|vdptrack|sda [--quick] [--threads N] [--fresh] | figures [...] | planners [...] | tree-particles [...] | calibration [...]";
     let which = args.first().ok_or(usage)?.as_str();
     let mut quick = false;
     let mut fresh = false;

@@ -4,8 +4,10 @@
 //!   (module [`validate`]).
 //! * `cargo xtask experiment paper|vdptrack|sda [--quick]`: the paper's experiments; `figures`,
 //!   the panels of its Figures 2 and 3; `planners`, the planner head-to-head; `tree-particles`,
-//!   the in-tree particle budget study (module [`experiment`]).
+//!   the in-tree particle budget study (module [`experiment`]); `calibration`, the calibration
+//!   study of VDPTrack's hypothesis belief (module [`calibration`]).
 
+mod calibration;
 mod experiment;
 mod validate;
 
