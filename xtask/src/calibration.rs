@@ -44,8 +44,8 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 use vdptrack::{
-    NoiseRule, PAPER_OOI_MUS, VdpObject, VdpObservation, VdpState, VdpTrack,
-    VdpTrackParams, active_beam,
+    NoiseRule, PAPER_OOI_MUS, VdpObject, VdpObservation, VdpState, VdpTrack, VdpTrackParams,
+    active_beam,
 };
 
 /// Number of hypotheses (the paper's three mus of object 3).
@@ -63,10 +63,9 @@ const PARTICLES: [usize; 4] = [250, 1000, 4000, 16000];
 const EPISODES: usize = 200;
 /// The default master seed.
 const SEED: u64 = 2828;
-/// The particle counts of the model checks (the last one is the variant's reference, factored).
+/// The particle counts of the model checks; the factored filter at the last one is the
+/// variant's reference.
 const MODEL_PARTICLES: [usize; 2] = [250, 1000];
-/// The reference's particle count in the model checks.
-const MODEL_REFERENCE: usize = 4000;
 
 /// A fixed action policy.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -428,12 +427,7 @@ struct Episode {
 /// The episodes of one policy: episode `e` draws its truth (uniform prior) and its trajectory
 /// from `derive_seed(seed, [0, e])`, so both policies share them, and its observations from
 /// `derive_seed(seed, [1 + policy, e])`.
-fn episodes(
-    models: &[Read],
-    policy: Policy,
-    n: usize,
-    seed: u64,
-) -> Result<Vec<Episode>, String> {
+fn episodes(models: &[Read], policy: Policy, n: usize, seed: u64) -> Result<Vec<Episode>, String> {
     let horizon = models[0].inner.params().horizon;
     let p = POLICIES.iter().position(|q| *q == policy).unwrap_or(0) as u64;
     (0..n)
@@ -697,7 +691,11 @@ pub(crate) struct Crossings {
 
 /// [`Crossings`] of `traces` (`traces[e][t]` is `b_H` after `t + 1` updates) with true
 /// hypotheses `truths`, by the decision rule's own test.
-pub(crate) fn crossings(traces: &[&[[f64; H]]], truths: &[usize], rule: &DecisionRule) -> Crossings {
+pub(crate) fn crossings(
+    traces: &[&[[f64; H]]],
+    truths: &[usize],
+    rule: &DecisionRule,
+) -> Crossings {
     let (mut correct, mut in_time, mut correct_in_time) = (0, 0, 0);
     let (mut steps, mut conf) = (Vec::new(), 0.0);
     for (trace, &truth) in traces.iter().zip(truths) {
@@ -886,10 +884,7 @@ const TABLE_HEAD: &str = "| policy | filter | particles per hypothesis | ECE, st
 fn diagram(title: &str, rows: &[(&str, &Measured)]) -> String {
     let mut series = vec![LineSeries {
         label: "calibrated (diagonal)".into(),
-        points: vec![
-            (1.0 / 3.0, ms(1.0 / 3.0, 0.0)),
-            (1.0, ms(1.0, 0.0)),
-        ],
+        points: vec![(1.0 / 3.0, ms(1.0 / 3.0, 0.0)), (1.0, ms(1.0, 0.0))],
         dashed: true,
     }];
     for (label, m) in rows {
@@ -1092,26 +1087,19 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
                 });
             }
         }
-        specs.push(FilterSpec {
-            factored: true,
-            crn: true,
-            particles: MODEL_REFERENCE,
-        });
         let _ = write!(
             text,
             "### Model readings\n\n{n} episodes per policy and variant, master seed {seed}; \
              the same filters at {} and {} particles per hypothesis, reference the factored \
-             filter at {MODEL_REFERENCE}. The variants:\n\n",
-            MODEL_PARTICLES[0], MODEL_PARTICLES[1]
+             filter at {}. The variants:\n\n",
+            MODEL_PARTICLES[0], MODEL_PARTICLES[1], MODEL_PARTICLES[1]
         );
         for v in &all {
             let _ = writeln!(text, "* **{}**: {}", v.name, v.what);
         }
-        let head = TABLE_HEAD.replacen("| policy", "| model | policy", 1).replacen(
-            "|---|",
-            "|---|---|",
-            1,
-        );
+        let head = TABLE_HEAD
+            .replacen("| policy", "| model | policy", 1)
+            .replacen("|---|", "|---|---|", 1);
         let _ = write!(text, "\n{head}");
         let mut rr_joint: Vec<(String, Measured)> = Vec::new();
         for v in &all {
@@ -1184,7 +1172,11 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
         std::fs::write(&path, svg).map_err(|e| format!("{}: {e}", path.display()))?;
         eprintln!("xtask: wrote {}", path.display());
     }
-    let block = if main_study { "calibration" } else { "calibration-models" };
+    let block = if main_study {
+        "calibration"
+    } else {
+        "calibration-models"
+    };
     if to_docs {
         rewrite_block(
             &root().join("docs").join("experiments").join("vdptrack.md"),
@@ -1222,7 +1214,11 @@ mod tests {
         assert_eq!((bins[0].n, bins[1].n), (1, 4));
         assert!(close(bins[0].confidence, 0.4, 1e-12));
         assert!(close(bins[0].accuracy, 1.0, 1e-12));
-        assert!(close(bins[1].confidence, (0.6 + 0.9 + 0.7 + 1.0) / 4.0, 1e-12));
+        assert!(close(
+            bins[1].confidence,
+            (0.6 + 0.9 + 0.7 + 1.0) / 4.0,
+            1e-12
+        ));
         assert!(close(bins[1].accuracy, 0.75, 1e-12));
         // ECE = 1/5 |1 - 0.4| + 4/5 |0.75 - 0.8| = 0.12 + 0.04
         assert!(close(ece(&bins), 0.16, 1e-12));
@@ -1331,7 +1327,10 @@ mod tests {
         let (e, within, crossing_ok) = check(&exact);
         assert!(e < 0.03 && within && crossing_ok, "exact: ECE {e}");
         let (e, within, crossing_ok) = check(&over);
-        assert!(e > 0.05 && !within && !crossing_ok, "overconfident: ECE {e}");
+        assert!(
+            e > 0.05 && !within && !crossing_ok,
+            "overconfident: ECE {e}"
+        );
     }
 
     /// The readings' likelihoods: the mixture of the unobserved detection and the active-beam
@@ -1389,7 +1388,11 @@ mod tests {
         let plain = inner.observation(&s, &2, &s, &mut r1);
         let only = read(Reading::ActiveBeamOnly).observation(&s, &2, &s, &mut r2);
         for j in 0..BEAMS {
-            let want = if j == k { plain.ranges[j] } else { plain.ranges[j] - d };
+            let want = if j == k {
+                plain.ranges[j]
+            } else {
+                plain.ranges[j] - d
+            };
             assert!(close(only.ranges[j], want, 1e-12));
         }
     }
