@@ -901,7 +901,7 @@ fn diagram(title: &str, rows: &[(&str, &Measured)]) -> String {
     }
     lines_panel(
         title,
-        "reported max b_H (bin mean; bins of 0.1, steps 1-30, bins with >= 20 samples)",
+        "reported max b_H (bin mean, steps 1-30)",
         "rate at which the argmax is the true hypothesis",
         Some((0.0, 1.0)),
         &series,
@@ -1070,7 +1070,10 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
                 ));
             }
         }
-        text.push_str("Reliability diagrams (error bars: SE clustered by episode):\n\n");
+        text.push_str(
+            "Reliability diagrams (bins of 0.1 with at least 20 samples; error bars: SE \
+             clustered by episode):\n\n",
+        );
         for (name, _) in &figures {
             let _ = writeln!(text, "![{name}]({fig_link}/{name}.svg)");
         }
