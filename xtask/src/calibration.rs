@@ -776,10 +776,11 @@ struct Measured {
     seconds: f64,
 }
 
-/// Runs `specs` (the reference is the last one) on both policies' episodes of `variant`.
+/// Runs `specs` (the reference is the last one) on the episodes of `variant` under `policies`.
 fn study(
     variant: &Variant,
     specs: &[FilterSpec],
+    policies: &[Policy],
     n: usize,
     seed: u64,
     threads: usize,
@@ -787,7 +788,7 @@ fn study(
     let models = variant.models()?;
     let rule = DecisionRule::new(EPS, TAU).map_err(|e| e.to_string())?;
     let mut out = Vec::new();
-    for policy in POLICIES {
+    for &policy in policies {
         let eps = episodes(&models, policy, n, seed)?;
         let truths: Vec<usize> = eps.iter().map(|e| e.truth).collect();
         let mut runs = Vec::new();
@@ -956,10 +957,11 @@ fn particle_list(v: Option<&String>) -> Result<Vec<usize>, String> {
 /// Entry point of `cargo xtask experiment calibration`.
 pub(crate) fn main(args: &[String]) -> Result<(), String> {
     let usage = "usage: cargo xtask experiment calibration [--episodes N] \
-                 [--particles 250,1000,4000,16000] [--models] [--only-models] [--threads N] \
-                 [--seed S]";
+                 [--particles 250,1000,4000,16000] [--models] [--only-models] [--joint-only] \
+                 [--reference N] [--policies ooi,round-robin] [--threads N] [--seed S]";
     let (mut n, mut particles, mut threads, mut seed) = (EPISODES, PARTICLES.to_vec(), 1, SEED);
     let (mut models, mut main_study) = (false, true);
+    let (mut joint_only, mut reference, mut policies) = (false, None, POLICIES.to_vec());
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -973,6 +975,23 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
             "--particles" => particles = particle_list(it.next())?,
             "--models" => models = true,
             "--only-models" => (models, main_study) = (true, false),
+            "--joint-only" => joint_only = true,
+            "--reference" => {
+                reference = Some(particle_list(it.next())?[0]);
+            }
+            "--policies" => {
+                policies = it
+                    .next()
+                    .ok_or(format!("--policies needs a value; {usage}"))?
+                    .split(',')
+                    .map(|p| {
+                        POLICIES
+                            .into_iter()
+                            .find(|q| q.slug() == p.trim())
+                            .ok_or(format!("--policies: {p:?} is not ooi or round-robin"))
+                    })
+                    .collect::<Result<_, _>>()?;
+            }
             "--threads" => threads = threads_value(it.next())?,
             "--seed" => {
                 seed = it
@@ -985,7 +1004,12 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
     }
     particles.sort_unstable();
     particles.dedup();
-    let to_docs = n == EPISODES && particles == PARTICLES && seed == SEED;
+    let to_docs = n == EPISODES
+        && particles == PARTICLES
+        && seed == SEED
+        && !joint_only
+        && reference.is_none()
+        && policies == POLICIES;
     let (fig_dir, fig_link) = if to_docs {
         (
             root()
@@ -1006,7 +1030,7 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
     let mut figures: Vec<(String, String)> = Vec::new();
     let all = variants();
     if main_study {
-        let largest = *particles.last().unwrap_or(&250);
+        let largest = reference.unwrap_or(*particles.last().unwrap_or(&250));
         let mut specs: Vec<FilterSpec> = Vec::new();
         for factored in [false, true] {
             for &p in &particles {
@@ -1016,10 +1040,8 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
                     particles: p,
                 });
             }
-        }
-        // The effect of each change alone at the two smallest counts: the joint filter with
-        // common random numbers, the factored one without.
-        for factored in [false, true] {
+            // The effect of each change alone at the two smallest counts: the joint filter
+            // with common random numbers, the factored one without.
             for &p in particles.iter().take(2) {
                 specs.push(FilterSpec {
                     factored,
@@ -1028,10 +1050,22 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
                 });
             }
         }
+        let reference_spec = FilterSpec {
+            factored: true,
+            crn: true,
+            particles: largest,
+        };
+        // `--joint-only`: the paper's filter and the reference only.
+        specs.retain(|s| {
+            !(s.factored && s.crn && s.particles > largest) && (!joint_only || !(s.factored || s.crn))
+        });
+        if !specs.contains(&reference_spec) {
+            specs.push(reference_spec);
+        }
         // Joint before factored, independent before CRN, by particle count: the reference (the
         // factored CRN filter with the most particles) comes last.
         specs.sort_by_key(|s| (s.factored, s.crn, s.particles));
-        let rows = study(&all[0], &specs, n, seed, threads)?;
+        let rows = study(&all[0], &specs, &policies, n, seed, threads)?;
         let _ = write!(
             text,
             "### Filter convergence (the Table 1 model)\n\n{n} episodes per policy, master seed \
@@ -1042,7 +1076,7 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
              {largest} particles per object and hypothesis.\n\n{TABLE_HEAD}{}\n",
             table(&rows, None)
         );
-        for policy in POLICIES {
+        for &policy in &policies {
             for factored in [false, true] {
                 let chosen: Vec<(String, &Measured)> = rows
                     .iter()
@@ -1106,7 +1140,7 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
         let _ = write!(text, "\n{head}");
         let mut rr_joint: Vec<(String, Measured)> = Vec::new();
         for v in &all {
-            let rows = study(v, &specs, n, seed, threads)?;
+            let rows = study(v, &specs, &policies, n, seed, threads)?;
             text.push_str(&table(&rows, Some(v.name)));
             rr_joint.extend(
                 rows.into_iter()
@@ -1136,7 +1170,7 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
     }
     let wall = start.elapsed().as_secs_f64();
     let report = format!(
-        "Generated by `cargo xtask experiment calibration{}{}` on a machine with {cores} cores \
+        "Generated by `cargo xtask experiment calibration{}` on a machine with {cores} cores \
          (load average {load} at the start, the cores shared with other jobs), commit {commit}, \
          {date}; {} thread(s), {:.0} s ({:.1} min) of wall time. \"filter s\" is the wall time \
          of one filter over one policy's episodes. Columns: ECE over the bins of `max b_H` at \
@@ -1146,24 +1180,10 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
          a calibrated belief would give); correct crossings by step 30 as a share of all \
          episodes; the mean total-variation distance of `b_H` from the reference's over steps \
          1-30.\n\n{text}",
-        if models && !main_study {
-            " --only-models"
-        } else if models {
-            " --models"
-        } else {
-            ""
-        },
-        if to_docs {
+        if args.is_empty() {
             String::new()
         } else {
-            format!(
-                " --episodes {n} --particles {} --seed {seed}",
-                particles
-                    .iter()
-                    .map(|p| p.to_string())
-                    .collect::<Vec<_>>()
-                    .join(",")
-            )
+            format!(" {}", args.join(" "))
         },
         threads,
         wall,
@@ -1426,8 +1446,8 @@ mod tests {
         ];
         let mut v = variants().remove(0);
         v.params.horizon = 8;
-        let a = study(&v, &specs, 4, 5, 1).unwrap();
-        let b = study(&v, &specs, 4, 5, 2).unwrap();
+        let a = study(&v, &specs, &POLICIES, 4, 5, 1).unwrap();
+        let b = study(&v, &specs, &POLICIES, 4, 5, 2).unwrap();
         for (x, y) in a.iter().zip(&b) {
             assert_eq!(x.ece.to_bits(), y.ece.to_bits());
             assert_eq!(x.crossings, y.crossings);
