@@ -1057,7 +1057,8 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
         };
         // `--joint-only`: the paper's filter and the reference only.
         specs.retain(|s| {
-            !(s.factored && s.crn && s.particles > largest) && (!joint_only || !(s.factored || s.crn))
+            !(s.factored && s.crn && s.particles > largest)
+                && (!joint_only || !(s.factored || s.crn))
         });
         if !specs.contains(&reference_spec) {
             specs.push(reference_spec);
