@@ -1,6 +1,6 @@
 //! `cargo xtask experiment calibration [--episodes N] [--particles 250,1000,4000,16000]
-//! [--models] [--only-models] [--threads N] [--seed S]`: is the MM-PF's hypothesis belief `b_H`
-//! calibrated on VDPTrack?
+//! [--models] [--only-models] [--joint-only] [--reference N] [--policies ooi,round-robin]
+//! [--threads N] [--seed S]`: is the MM-PF's hypothesis belief `b_H` calibrated on VDPTrack?
 //!
 //! The real filters only (no planner), along episodes under fixed action policies (always the
 //! object of interest; objects 1, 2, 3 in turn). Every episode (its true hypothesis, drawn from
@@ -20,6 +20,9 @@
 //!   stopping time, so the two agree in expectation) ([`crossings`]);
 //! * the mean total-variation distance of its `b_H` from a reference filter's over the window
 //!   ([`mean_tv`]): the factored filter with the most particles.
+//!
+//! `--joint-only` runs only the paper's joint filter (and the reference, whose particle count
+//! `--reference` sets; default the largest count); `--policies` restricts the policies.
 //!
 //! With `--models`, the same measurements under the model readings the paper's text leaves open
 //! ([`variants`]): noise per RK4 substep, the paper's initial box (with and without the final
@@ -932,9 +935,9 @@ fn commit_and_date() -> (String, String) {
     )
 }
 
-/// Parses a comma-separated list of particle counts.
-fn particle_list(v: Option<&String>) -> Result<Vec<usize>, String> {
-    let v = v.ok_or("--particles needs a value, e.g. 250,1000")?;
+/// Parses the comma-separated particle counts given to option `name`.
+fn particle_list(name: &str, v: Option<&String>) -> Result<Vec<usize>, String> {
+    let v = v.ok_or(format!("{name} needs a value, e.g. 250,1000"))?;
     let list: Vec<usize> = v
         .split(',')
         .map(|x| {
@@ -943,13 +946,13 @@ fn particle_list(v: Option<&String>) -> Result<Vec<usize>, String> {
                 .ok()
                 .filter(|n| (1..=mdh_belief::MAX_PARTICLES).contains(n))
                 .ok_or(format!(
-                    "--particles: {x:?} is not a particle count in 1..={}",
+                    "{name}: {x:?} is not a particle count in 1..={}",
                     mdh_belief::MAX_PARTICLES
                 ))
         })
         .collect::<Result<_, _>>()?;
     if list.is_empty() {
-        return Err("--particles: the list is empty".into());
+        return Err(format!("{name}: the list is empty"));
     }
     Ok(list)
 }
@@ -972,13 +975,14 @@ pub(crate) fn main(args: &[String]) -> Result<(), String> {
                     .filter(|n| *n >= 2)
                     .ok_or(format!("--episodes needs a number >= 2; {usage}"))?;
             }
-            "--particles" => particles = particle_list(it.next())?,
+            "--particles" => particles = particle_list(a, it.next())?,
             "--models" => models = true,
             "--only-models" => (models, main_study) = (true, false),
             "--joint-only" => joint_only = true,
-            "--reference" => {
-                reference = Some(particle_list(it.next())?[0]);
-            }
+            "--reference" => match particle_list(a, it.next())?[..] {
+                [n] => reference = Some(n),
+                _ => return Err(format!("{a} takes one particle count; {usage}")),
+            },
             "--policies" => {
                 policies = it
                     .next()
