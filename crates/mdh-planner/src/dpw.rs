@@ -4,9 +4,10 @@
 //! PFT-DPW. Each node's state is stored exactly once in the arena (moved in from the generative
 //! model, never cloned); the root state is borrowed from the caller.
 
+use crate::budget::{Budget, run_queries};
 use crate::tree::{
     Arena, best_by_q, check_action_space, check_budget, check_reward, check_value, check_widening,
-    run_queries, widens,
+    widens,
 };
 use crate::{NONE, check_finite_min};
 use mdh_core::{Actions, Error, Mdp, PlanInfo, Planner, Result, ValueEstimate};
@@ -49,6 +50,14 @@ pub struct DpwConfig {
         serde(rename = "max_time_s", with = "crate::seconds")
     )]
     pub max_time: Option<Duration>,
+    /// Optional budget of the planning thread's CPU time per call (Unix), which other
+    /// processes' load does not stretch; the search stops at whichever budget runs out first.
+    /// Default none.
+    #[cfg_attr(
+        feature = "serde",
+        serde(rename = "max_cpu_s", with = "crate::seconds")
+    )]
+    pub max_cpu: Option<Duration>,
     /// Maximum search depth (steps). Default 10.
     pub depth: usize,
     /// UCB exploration constant `c`. Default 1.0.
@@ -78,6 +87,7 @@ impl Default for DpwConfig {
         Self {
             tree_queries: 1000,
             max_time: None,
+            max_cpu: None,
             depth: 10,
             exploration_constant: 1.0,
             k_action: 10.0,
@@ -95,7 +105,7 @@ impl Default for DpwConfig {
 impl DpwConfig {
     /// Checks every option; the error names the offending field.
     pub fn validate(&self) -> Result<()> {
-        check_budget(self.tree_queries, self.max_time)?;
+        check_budget(self.tree_queries, self.max_time, self.max_cpu)?;
         if self.depth == 0 {
             return Err(Error::invalid("depth", 0, "must be at least 1"));
         }
@@ -573,14 +583,10 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G
         self.states
             .reserve((q + 1).saturating_sub(self.states.len()));
         self.depth_reached = 0;
-        let (tree_queries, max_time, depth) = (
-            self.config.tree_queries,
-            self.config.max_time,
-            self.config.depth,
-        );
-        let queries = match run_queries(tree_queries, max_time, start, || {
-            self.simulate(b, 0, depth, 0, rng).map(drop)
-        }) {
+        let c = &self.config;
+        let budget = Budget::new(c.tree_queries, c.max_time, c.max_cpu, start);
+        let depth = c.depth;
+        let queries = match run_queries(budget, || self.simulate(b, 0, depth, 0, rng).map(drop)) {
             Ok(q) => q,
             Err(e) => {
                 // The tree is inconsistent after a failed simulation: never reuse it.

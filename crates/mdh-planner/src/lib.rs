@@ -20,6 +20,7 @@
 //!   are proposed under action progressive widening (default: the model's `sample_action`).
 
 mod baseline;
+mod budget;
 mod dpw;
 mod mdh_pomcpow;
 mod pomcpow;
@@ -28,7 +29,7 @@ mod tree;
 pub use baseline::{FixedPlanner, RandomPlanner};
 pub use dpw::{ActionGenerator, Dpw, DpwConfig, NodeInfo, SampleAction};
 pub use mdh_pomcpow::{
-    ActionNodeInfo, HypothesisWeights, MdhActionGenerator, MdhPomcpow, MdhPomcpowBmdpPlanner,
+    ActionNodeInfo, IN_PLAY, MdhActionGenerator, MdhPomcpow, MdhPomcpowBmdpPlanner,
     MdhPomcpowConfig, MdhPomcpowPlanner, ObservationNodeInfo, SampleParticleAction,
 };
 pub use pomcpow::{

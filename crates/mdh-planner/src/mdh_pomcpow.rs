@@ -1,5 +1,5 @@
-//! POMCPOW over the MDH-BMDP: a particle is `(hypothesis, state)`, and the hypothesis reward
-//! `rho_H` is computed from the tree's own particles (rho-POMCPOW style).
+//! POMCPOW over the MDH-BMDP: a particle is `(hypothesis, state)`, and every observation node
+//! carries its own hypothesis belief `b_H`, Rao-Blackwellised over the hypothesis.
 //!
 //! # Design
 //!
@@ -7,144 +7,165 @@
 //! changes, and a particle `(h, x)` moves, is observed and is rewarded by hypothesis `h`'s model
 //! (`models[h]`, values of one [`ObservationModel`] type). A query draws its root particle from
 //! the real joint belief (`h ~ b_H`, `x ~ b_x[h]`, through [`HypothesisBelief`]), then proceeds
-//! exactly as POMCPOW: action and observation progressive widening, and each observation node
-//! holds weighted particles, a particle arriving under observation `o` weighted by
-//! `p_h(o | x, a, x')`. So a query costs one model step per level and one leaf rollout (plus
-//! `bag_size - 1` steps at a new node), against one full `n x particles` belief update per new
-//! node for DPW over the MM-PF.
+//! as POMCPOW: action and observation progressive widening, a new observation node per widening
+//! step, and below it the simulation continues from a particle of the node.
 //!
-//! **Node belief.** `b_H` of a node is the normalised weight of its particles by hypothesis. Each
-//! node keeps one log-weight sum per hypothesis, updated by a log-add at every insertion (no
-//! overflow or underflow, `O(n)` per insertion, independent of the particle count); the root's
-//! are the real `ln b_H`.
+//! **Node belief.** The hypothesis is discrete and small, so a node does not estimate `b_H` from
+//! whatever particles reached it; it carries it. When action node `a` under observation node `m`
+//! is first simulated, it draws a *bag*, fixed from then on: `M = bag_size` particles per
+//! hypothesis from `m`'s cloud of that hypothesis (at the root: from the real `b_x[h]`), each
+//! propagated by its hypothesis' model. A child `c` of `a` with observation `o` then has
 //!
-//! **Reward.** Moving into node `m` (at real step `t0 + depth(m)`) is rewarded with the base
-//! reward of the particle (POMCPOW's; [`Pomdp::reward`], the reward with the observation averaged
-//! out, the quantity the MM-PF's expected reward uses) plus `w rho_H(m)`, where `rho_H` is [`HypothesisReward::weighted`] of the
-//! node's `b_H`, with the decision state of the path: the root's real decision, else the first
-//! node on the path from the root whose own `b_H` passes the [`mdh_core::DecisionRule`]. So
-//! the resolution-time reward is paid only at the first decided node of a path, and only while
-//! `t <= tau`, counted from the real step count; the rule lives in mdh-reward only.
+//! `b_H(c)(h) ∝ b_H(m)(h) * L_h`, `L_h = (1/M) sum_i p_h(o | x_i, a, x'_i)` over `h`'s bag,
 //!
-//! **Incremental values (the correction).** A node's `rho_H` changes as particles are added, so
-//! returns backed up earlier used stale rewards. Every action node keeps the sum of the
-//! *base* parts of its returns (base rewards and leaf values, discounted) apart from the sum of
-//! their *hypothesis-reward* parts, and every observation node `m` keeps the reward `rho(m)` its
-//! backups used and their number `n(m)`. When `rho(m)` changes by `delta`, the reward sum of the
-//! `l`-th action node above `m` changes by `n(m) gamma^(l-1) delta` (an `O(depth)` walk up the
-//! parents), and `Q = (base + reward sum) / N`. Hence, at any time, every `Q` is the mean of its
-//! returns *re-scored with every node's current `rho_H`*, not with the value it had when the
-//! return was backed up (rho-POMCP's "last reward" correction, applied to all ancestors as in
-//! rho-POMCPOW's incremental updates). For the resolution-time reward, a node whose own decision
-//! flips also changes which nodes below it are first on their paths: their rewards are refreshed
-//! by a walk down to the next decided node of each branch. The base parts are never rescored
-//! (they do not depend on node beliefs).
+//! an unbiased estimate of `p(o | h, m, a)` from particles drawn independently of `o` (the
+//! observation comes from the simulated particle, not from the bag), and its per-hypothesis
+//! clouds are the bag re-weighted by `o`. A hypothesis stays in every node's belief whatever the
+//! particles did, an observation that says nothing about the hypothesis (equal likelihood for
+//! every bag particle) leaves `b_H` as it was, and when no bag particle explains `o` the node
+//! keeps its parent's `b_H` (never the root's). With known states the estimate is the exact
+//! Bayes posterior. Nothing is re-scored later: a node's belief, reward and decision are fixed
+//! when it is created, so every `Q` is a plain mean of its returns.
 //!
-//! **Small-sample bias.** A node with one particle has a one-hot `b_H` (zero entropy, decided).
-//! This optimism fades as observation widening sends more particles to a node; `bag_size > 1`
-//! (rho-POMCP's bag) starts every new node with that many particles (the extra ones drawn from
-//! the parent node's particles, propagated and weighted by the node's observation).
+//! **Repeated observations.** A widening step whose new node would have the same belief as an
+//! existing child of the action (the same `b_H` and the same cloud weights, as when observations
+//! compare equal: discrete outcomes, "no measurement") goes to that child instead, as POMCPOW.jl's
+//! `check_repeat_obs`; children are then picked in proportion to how often their observation was
+//! generated.
+//!
+//! **Reward and the minimum-information gate.** Moving into node `m` (at real step
+//! `t0 + depth(m)`) is rewarded with the particle's base reward ([`Pomdp::reward`]) plus
+//! `w rho_H(m)` = [`HypothesisReward::weighted`] of `b_H(m)`, with the decision state of the
+//! path: the root's real decision, else the first node on the path from the root that counts as
+//! decided. A node counts as decided only when its `b_H` passes the [`mdh_core::DecisionRule`]
+//! *and* every hypothesis in play (node probability at least [`IN_PLAY`]) has an effective sample
+//! size of at least `min_ess` in its cloud; otherwise it inherits its parent's decision state. So
+//! the resolution-time reward is paid once per path, only while `t <= tau`, and never on the word
+//! of one or two particles.
+//!
+//! **Cost.** A new node costs `n M` likelihood evaluations, an action's first simulation `n M`
+//! model steps; the query then continues from single particles. DPW over an MM-PF pays a full
+//! `n x particles` belief update per new node.
 
-use crate::tree::{
-    Arena, best_by_q, check_action_space, check_budget, check_reward, check_value, check_widening,
-    run_queries, widens,
-};
-use crate::{MaxUcb, NONE, NodeInfo, StateEstimate, check_finite_min};
+use crate::budget::{Budget, run_queries};
+use crate::tree::{Arena, best_by_q, check_action_space, check_reward, check_value, widens};
+use crate::{NONE, NodeInfo, PomcpowConfig, StateEstimate, check_finite_min};
 use mdh_core::{
-    BeliefWithUpdaters, Decision, Error, HypothesisBelief, HypothesisReward, HypothesisRewardKind,
-    JointBelief, MdhBmdp, ObservationModel, PlanInfo, Planner, Pomdp, Result, Updater,
+    BeliefWithUpdaters, Decision, Error, HypothesisBelief, HypothesisReward, JointBelief, MdhBmdp,
+    ObservationModel, PlanInfo, Planner, Pomdp, Result, Updater,
 };
 use rand::{Rng, RngExt};
 use std::marker::PhantomData;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-/// Options of [`MdhPomcpow`], named and defaulted as POMCPOW.jl's `POMCPOWSolver` (the leaf
-/// estimate, POMCPOW.jl's `estimate_value`, is the planner's `V` argument), plus `bag_size`.
+/// A hypothesis is *in play* at a node when its probability there is at least this; only those
+/// need `min_ess` effective particles for the node to count as decided. Below it a hypothesis
+/// changes no decision of the rule `max b_H >= 1 - eps` for any `eps >= 0.01`.
+pub const IN_PLAY: f64 = 1e-3;
+
+/// Options of [`MdhPomcpow`]: POMCPOW's own ([`PomcpowConfig`], named and defaulted as
+/// POMCPOW.jl's `POMCPOWSolver`; the leaf estimate is the planner's `V` argument) plus the bag
+/// size `M` and the minimum-information gate.
 ///
-/// With the `serde` feature it (de)serialises with these names (`max_time` as `max_time_s`,
-/// `criterion` as `{"c": ..}`), every field optional with its default, unknown fields rejected.
+/// With the `serde` feature it (de)serialises as one flat object: POMCPOW's names (`max_time` as
+/// `max_time_s`, `max_cpu` as `max_cpu_s`, `criterion` as `{"c": ..}`), `bag_size` and
+/// `min_ess`, every field optional with its default, unknown fields rejected.
 #[derive(Debug, Clone, PartialEq)]
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
-    serde(default, deny_unknown_fields)
-)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct MdhPomcpowConfig {
-    /// Tree queries per planning call. Default 1000.
-    pub tree_queries: u64,
-    /// Optional wall-clock budget per planning call. Default none.
-    #[cfg_attr(
-        feature = "serde",
-        serde(rename = "max_time_s", with = "crate::seconds")
-    )]
-    pub max_time: Option<Duration>,
-    /// Depth cap. Default unbounded (the `eps` rule then decides).
-    pub max_depth: usize,
-    /// The search depth is also capped at the smallest `d` with `gamma^d < eps`. Default 0.01.
-    pub eps: f64,
-    /// Action selection criterion `Q + c sqrt(ln N / n)`. Default `MaxUCB(1.0)`.
-    pub criterion: MaxUcb,
-    /// Action widening: a new action when `actions <= k_action N^alpha_action`. Default 10.
-    pub k_action: f64,
-    /// Action widening exponent. Default 0.5.
-    pub alpha_action: f64,
-    /// Observation widening: a new observation node when
-    /// `children <= k_observation n^alpha_observation`. Default 10.
-    pub k_observation: f64,
-    /// Observation widening exponent. Default 0.5.
-    pub alpha_observation: f64,
-    /// Progressive widening on actions (default true); when false every action of a finite set
-    /// is added at a node's first visit.
-    pub enable_action_pw: bool,
-    /// Initial value of a new action node. Default 0.
-    pub init_v: f64,
-    /// Initial visit count of a new action node. Default 0.
-    pub init_n: u64,
-    /// Particles a new observation node starts with (rho-POMCP's bag; default 1, POMCPOW).
+    /// The POMCPOW options (budget, depth, widening, UCB).
+    #[cfg_attr(feature = "serde", serde(flatten))]
+    pub search: PomcpowConfig,
+    /// `M`: particles per hypothesis in each action node's bag, from which its children's `b_H`
+    /// and clouds come. Default 16.
     pub bag_size: usize,
+    /// Effective particles per hypothesis in play that a node's cloud needs for the node to count
+    /// as decided (`0` turns the gate off; at most `bag_size`). Default 4.
+    pub min_ess: f64,
 }
 
 impl Default for MdhPomcpowConfig {
     fn default() -> Self {
         Self {
-            tree_queries: 1000,
-            max_time: None,
-            max_depth: usize::MAX,
-            eps: 0.01,
-            criterion: MaxUcb { c: 1.0 },
-            k_action: 10.0,
-            alpha_action: 0.5,
-            k_observation: 10.0,
-            alpha_observation: 0.5,
-            enable_action_pw: true,
-            init_v: 0.0,
-            init_n: 0,
-            bag_size: 1,
+            search: PomcpowConfig::default(),
+            bag_size: 16,
+            min_ess: 4.0,
         }
     }
 }
 
+/// The config's own fields on the wire (flattened beside POMCPOW's).
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
+#[serde(default)]
+struct OwnFields {
+    bag_size: usize,
+    min_ess: f64,
+}
+
+#[cfg(feature = "serde")]
+impl Default for OwnFields {
+    fn default() -> Self {
+        let d = MdhPomcpowConfig::default();
+        Self {
+            bag_size: d.bag_size,
+            min_ess: d.min_ess,
+        }
+    }
+}
+
+/// One flat object: each flattened part takes its own fields, whatever is left is unknown
+/// (`deny_unknown_fields` does not work across `flatten`).
+#[cfg(feature = "serde")]
+#[derive(serde::Deserialize)]
+struct Wire {
+    #[serde(flatten)]
+    search: PomcpowConfig,
+    #[serde(flatten)]
+    own: OwnFields,
+    #[serde(flatten)]
+    unknown: std::collections::BTreeMap<String, serde::de::IgnoredAny>,
+}
+
+#[cfg(feature = "serde")]
+impl<'de> serde::Deserialize<'de> for MdhPomcpowConfig {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let w = Wire::deserialize(d)?;
+        if let Some(field) = w.unknown.keys().next() {
+            return Err(serde::de::Error::unknown_field(field, FIELDS));
+        }
+        Ok(Self {
+            search: w.search,
+            bag_size: w.own.bag_size,
+            min_ess: w.own.min_ess,
+        })
+    }
+}
+
+/// The field names a config may give (for the unknown-field error).
+#[cfg(feature = "serde")]
+const FIELDS: &[&str] = &[
+    "tree_queries",
+    "max_time_s",
+    "max_cpu_s",
+    "max_depth",
+    "eps",
+    "criterion",
+    "k_action",
+    "alpha_action",
+    "k_observation",
+    "alpha_observation",
+    "enable_action_pw",
+    "init_v",
+    "init_n",
+    "bag_size",
+    "min_ess",
+];
+
 impl MdhPomcpowConfig {
     /// Checks every option; the error names the offending field.
     pub fn validate(&self) -> Result<()> {
-        check_budget(self.tree_queries, self.max_time)?;
-        if self.max_depth == 0 {
-            return Err(Error::invalid("max_depth", 0, "must be at least 1"));
-        }
-        if !(self.eps > 0.0 && self.eps < 1.0) {
-            return Err(Error::invalid("eps", self.eps, "must lie in (0, 1)"));
-        }
-        check_finite_min("criterion.c", self.criterion.c, 0.0)?;
-        check_widening("k_action", self.k_action, "alpha_action", self.alpha_action)?;
-        check_widening(
-            "k_observation",
-            self.k_observation,
-            "alpha_observation",
-            self.alpha_observation,
-        )?;
-        if !self.init_v.is_finite() {
-            return Err(Error::invalid("init_v", self.init_v, "must be finite"));
-        }
+        self.search.validate()?;
         if !(1..=1024).contains(&self.bag_size) {
             return Err(Error::invalid(
                 "bag_size",
@@ -152,90 +173,18 @@ impl MdhPomcpowConfig {
                 "must lie in 1..=1024",
             ));
         }
-        Ok(())
-    }
-}
-
-/// `acc <- ln(exp(acc) + exp(x))`, exact for `-inf` entries.
-#[inline]
-fn log_add(acc: &mut f64, x: f64) {
-    if x == f64::NEG_INFINITY {
-        return;
-    }
-    if *acc == f64::NEG_INFINITY {
-        *acc = x;
-        return;
-    }
-    let (hi, lo) = if *acc >= x { (*acc, x) } else { (x, *acc) };
-    *acc = hi + (lo - hi).exp().ln_1p();
-}
-
-/// Normalised probabilities from log-weight sums into `out`; false (and `out` untouched) when
-/// there is no finite mass.
-#[inline]
-fn probs_from_log_sums(log_sums: &[f64], out: &mut Vec<f64>) -> bool {
-    let max = log_sums.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if !max.is_finite() {
-        return false;
-    }
-    out.clear();
-    let mut z = 0.0;
-    for &l in log_sums {
-        let e = (l - max).exp();
-        z += e;
-        out.push(e);
-    }
-    for p in out.iter_mut() {
-        *p /= z;
-    }
-    true
-}
-
-/// The per-hypothesis weight of a set of particles, kept as log-sums: what each tree node stores
-/// (in a flat array) to know its `b_H` without rescanning its particles.
-#[derive(Debug, Clone, PartialEq)]
-pub struct HypothesisWeights {
-    log_sums: Vec<f64>,
-}
-
-impl HypothesisWeights {
-    /// No particles yet, over `n` hypotheses.
-    pub fn new(n: usize) -> Self {
-        Self {
-            log_sums: vec![f64::NEG_INFINITY; n],
-        }
-    }
-
-    /// Adds a particle of hypothesis `h` with weight `exp(log_weight)` (`-inf` adds nothing).
-    /// Fails on `h` out of range, NaN or `+inf`.
-    pub fn insert(&mut self, h: usize, log_weight: f64) -> Result<()> {
-        if h >= self.log_sums.len() {
+        check_finite_min("min_ess", self.min_ess, 0.0)?;
+        if self.min_ess > self.bag_size as f64 {
             return Err(Error::invalid(
-                "hypothesis",
-                h,
-                format!("must be below {}", self.log_sums.len()),
+                "min_ess",
+                self.min_ess,
+                format!(
+                    "must not exceed bag_size ({}): no node could decide",
+                    self.bag_size
+                ),
             ));
         }
-        if log_weight.is_nan() || log_weight == f64::INFINITY {
-            return Err(Error::invalid(
-                "log_weight",
-                log_weight,
-                "must be finite or -inf",
-            ));
-        }
-        log_add(&mut self.log_sums[h], log_weight);
         Ok(())
-    }
-
-    /// `ln` of the total weight per hypothesis.
-    pub fn log_sums(&self) -> &[f64] {
-        &self.log_sums
-    }
-
-    /// The normalised weights `b_H` into `out`; false (and `out` untouched) while no particle
-    /// has positive weight.
-    pub fn probs_into(&self, out: &mut Vec<f64>) -> bool {
-        probs_from_log_sums(&self.log_sums, out)
     }
 }
 
@@ -267,24 +216,13 @@ impl<P: Pomdp> MdhActionGenerator<P> for SampleParticleAction {
     }
 }
 
-/// One weighted `(hypothesis, state)` particle of an observation node.
+/// One bag particle of an action node: a state of the parent node's cloud, its successor under
+/// the action and the base reward of the step.
 #[derive(Debug, Clone)]
-struct Particle<S> {
-    h: u32,
+struct BagParticle<S> {
     state: S,
+    next: S,
     reward: f64,
-    /// Cumulative weight (relative to the node's reference log-likelihood) up to this particle.
-    cum: f64,
-}
-
-fn sample_index<S, R: Rng + ?Sized>(ps: &[Particle<S>], rng: &mut R) -> usize {
-    let total = ps[ps.len() - 1].cum;
-    if total > 0.0 {
-        let t = rng.random::<f64>() * total;
-        ps.partition_point(|p| p.cum <= t).min(ps.len() - 1)
-    } else {
-        rng.random_range(0..ps.len())
-    }
 }
 
 /// What a test or a diagnostic sees of one observation node after a search.
@@ -296,13 +234,20 @@ pub struct ObservationNodeInfo {
     pub t: usize,
     /// Backups whose return included this node's reward.
     pub backups: u64,
-    /// The node's `b_H` from its incremental per-hypothesis weights (the real `b_H` at the root).
+    /// How many times a simulation generated this node's observation (1 unless repeated).
+    pub count: u64,
+    /// The node's `b_H` (the real `b_H` at the root).
     pub hypothesis_probs: Vec<f64>,
-    /// The weighted reward `w rho_H` the node's backups currently use (0 at the root).
+    /// Effective sample size of each hypothesis' cloud (`(sum w)^2 / sum w^2`, 0 without
+    /// weight; empty at the root).
+    pub ess: Vec<f64>,
+    /// The weighted reward `w rho_H` the node's backups use (0 at the root).
     pub reward: f64,
-    /// Whether the node's own `b_H` passes the decision rule (the real decision at the root).
+    /// Whether the node counts as decided (the rule passed and the gate held; the real decision
+    /// at the root).
     pub decided: bool,
-    /// `(hypothesis, unnormalised weight)` of each particle, in insertion order (none at the root).
+    /// `(hypothesis, ln p_h(o | x, a, x'))` of each particle of the parent action's bag, by
+    /// hypothesis (none at the root).
     pub particles: Vec<(usize, f64)>,
 }
 
@@ -317,9 +262,25 @@ pub struct ActionNodeInfo {
     pub q: f64,
     /// Sum of the base parts of the returns (discounted base rewards and leaf values).
     pub base_sum: f64,
-    /// Sum of the hypothesis-reward parts of the returns, with every node's current reward.
+    /// Sum of the hypothesis-reward parts of the returns.
     pub reward_sum: f64,
 }
+
+/// A new observation node's belief, computed from the bag before the node exists (so that a
+/// repeat can be recognised): `ln b_H`, per-hypothesis cumulative cloud weights (relative to
+/// the hypothesis' largest), per-hypothesis largest log-likelihood, and the gate.
+#[derive(Debug, Default)]
+struct Scored {
+    log_b: Vec<f64>,
+    cum: Vec<f64>,
+    max_ll: Vec<f64>,
+    gate: bool,
+    hash: u64,
+}
+
+/// How the simulation continues below an observation node: `(node, hypothesis, state, base
+/// reward of the step into it)`.
+type Continue<S> = (u32, usize, S, f64);
 
 /// POMCPOW over the MDH-BMDP (see the module documentation), for hypothesis models `P`, leaf
 /// estimate `V` (from a particle's state, with its hypothesis' model) and action proposals `G`.
@@ -337,25 +298,34 @@ pub struct MdhPomcpow<P: ObservationModel, V, G = SampleParticleAction> {
     gamma: f64,
     tree: Arena<P::Action>,
     h_obs: Vec<Option<P::Observation>>,
-    h_ref: Vec<f64>,
-    h_particles: Vec<Vec<Particle<P::State>>>,
-    /// Per-hypothesis log-weight sums, `n` per node.
-    h_log_w: Vec<f64>,
+    /// `ln b_H`, `n` per node.
+    h_log_b: Vec<f64>,
+    /// Cumulative cloud weights, `n M` per non-root node (node `c` at `(c - 1) n M`).
+    h_cum: Vec<f64>,
+    /// Largest log-likelihood per hypothesis, `n` per non-root node.
+    h_max_ll: Vec<f64>,
+    h_hash: Vec<u64>,
     h_parent: Vec<u32>,
     h_level: Vec<u32>,
     h_reward: Vec<f64>,
     h_backups: Vec<u64>,
+    h_count: Vec<u64>,
     h_decision: Vec<Option<Decision>>,
     a_parent: Vec<u32>,
     a_base: Vec<f64>,
     a_reward: Vec<f64>,
+    /// Index of the action's bag in `bag` (`NONE` until its first simulation).
+    a_bag: Vec<u32>,
+    /// Observations generated under the action (the sum of its children's counts).
+    a_generated: Vec<u64>,
+    bag: Vec<BagParticle<P::State>>,
     n_h: usize,
     depth_reached: usize,
     t0: usize,
     root_probs: Vec<f64>,
     root_cum: Vec<f64>,
-    scratch: Vec<f64>,
-    stack: Vec<u32>,
+    scored: Scored,
+    probs: Vec<f64>,
 }
 
 impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAction> {
@@ -391,10 +361,10 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
                 format!("hypothesis {i} differs from hypothesis 0 ({gamma})"),
             ));
         }
-        if models.len() >= u32::MAX as usize {
+        if models.len() * config.bag_size >= u32::MAX as usize / 4 {
             return Err(Error::invalid("hypotheses", models.len(), "too many"));
         }
-        check_action_space(config.enable_action_pw, first.actions())?;
+        check_action_space(config.search.enable_action_pw, first.actions())?;
         Ok(Self {
             models,
             reward,
@@ -404,24 +374,29 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
             gamma,
             tree: Arena::default(),
             h_obs: Vec::new(),
-            h_ref: Vec::new(),
-            h_particles: Vec::new(),
-            h_log_w: Vec::new(),
+            h_log_b: Vec::new(),
+            h_cum: Vec::new(),
+            h_max_ll: Vec::new(),
+            h_hash: Vec::new(),
             h_parent: Vec::new(),
             h_level: Vec::new(),
             h_reward: Vec::new(),
             h_backups: Vec::new(),
+            h_count: Vec::new(),
             h_decision: Vec::new(),
             a_parent: Vec::new(),
             a_base: Vec::new(),
             a_reward: Vec::new(),
+            a_bag: Vec::new(),
+            a_generated: Vec::new(),
+            bag: Vec::new(),
             n_h: 0,
             depth_reached: 0,
             t0: 0,
             root_probs: Vec::new(),
             root_cum: Vec::new(),
-            scratch: Vec::new(),
-            stack: Vec::new(),
+            scored: Scored::default(),
+            probs: Vec::new(),
         })
     }
 
@@ -455,24 +430,29 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             gamma: self.gamma,
             tree: self.tree,
             h_obs: self.h_obs,
-            h_ref: self.h_ref,
-            h_particles: self.h_particles,
-            h_log_w: self.h_log_w,
+            h_log_b: self.h_log_b,
+            h_cum: self.h_cum,
+            h_max_ll: self.h_max_ll,
+            h_hash: self.h_hash,
             h_parent: self.h_parent,
             h_level: self.h_level,
             h_reward: self.h_reward,
             h_backups: self.h_backups,
+            h_count: self.h_count,
             h_decision: self.h_decision,
             a_parent: self.a_parent,
             a_base: self.a_base,
             a_reward: self.a_reward,
+            a_bag: self.a_bag,
+            a_generated: self.a_generated,
+            bag: self.bag,
             n_h: 0,
             depth_reached: 0,
             t0: 0,
             root_probs: self.root_probs,
             root_cum: self.root_cum,
-            scratch: self.scratch,
-            stack: self.stack,
+            scored: self.scored,
+            probs: self.probs,
         }
     }
 
@@ -497,6 +477,58 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
     }
 }
 
+/// `ln sum exp(x)` of a slice (`-inf` when every entry is `-inf`).
+#[inline]
+fn log_sum_exp(xs: &[f64]) -> f64 {
+    let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !max.is_finite() {
+        return max;
+    }
+    max + xs.iter().map(|x| (x - max).exp()).sum::<f64>().ln()
+}
+
+/// Effective sample size `(sum w)^2 / sum w^2` of a cumulative weight segment (0 without
+/// weight).
+fn ess_of(cum: &[f64]) -> f64 {
+    let (mut s, mut s2, mut prev) = (0.0, 0.0, 0.0);
+    for &c in cum {
+        let w = c - prev;
+        prev = c;
+        s += w;
+        s2 += w * w;
+    }
+    if s2 > 0.0 { s * s / s2 } else { 0.0 }
+}
+
+/// An index drawn by weight from a cumulative weight segment (uniform when it has no weight).
+fn draw_cum<R: Rng + ?Sized>(cum: &[f64], rng: &mut R) -> usize {
+    let total = cum[cum.len() - 1];
+    if total > 0.0 && total.is_finite() {
+        let t = rng.random::<f64>() * total;
+        cum.partition_point(|&c| c <= t).min(cum.len() - 1)
+    } else {
+        rng.random_range(0..cum.len())
+    }
+}
+
+/// A hypothesis drawn from normalised `ln b_H` (the last one with mass on rounding).
+fn draw_hypothesis<R: Rng + ?Sized>(log_b: &[f64], rng: &mut R) -> usize {
+    let u = rng.random::<f64>();
+    let mut acc = 0.0;
+    let mut last = 0;
+    for (h, l) in log_b.iter().enumerate() {
+        if *l == f64::NEG_INFINITY {
+            continue;
+        }
+        acc += l.exp();
+        last = h;
+        if u < acc {
+            return h;
+        }
+    }
+    last
+}
+
 impl<P: ObservationModel, V, G> MdhPomcpow<P, V, G> {
     /// The hypothesis models.
     pub fn models(&self) -> &[P] {
@@ -515,11 +547,14 @@ impl<P: ObservationModel, V, G> MdhPomcpow<P, V, G> {
 
     /// The search depth actually used: `min(max_depth, ceil(ln eps / ln gamma))`.
     pub fn effective_depth(&self) -> usize {
+        let max_depth = self.config.search.max_depth;
         if self.gamma >= 1.0 {
-            return self.config.max_depth;
+            return max_depth;
         }
-        let d = (self.config.eps.ln() / self.gamma.ln()).ceil().max(1.0);
-        (d as usize).min(self.config.max_depth)
+        let d = (self.config.search.eps.ln() / self.gamma.ln())
+            .ceil()
+            .max(1.0);
+        (d as usize).min(max_depth)
     }
 
     /// Number of observation nodes (the root included) after the last search.
@@ -532,34 +567,55 @@ impl<P: ObservationModel, V, G> MdhPomcpow<P, V, G> {
         self.tree.n_actions()
     }
 
+    /// The action of action node `id` after the last search (`None` out of range).
+    pub fn action_of(&self, id: usize) -> Option<&P::Action> {
+        self.tree.a_action.get(id)
+    }
+
+    /// The observation of observation node `id` after the last search (`None` at the root or out
+    /// of range).
+    pub fn observation_of(&self, id: usize) -> Option<&P::Observation> {
+        self.h_obs.get(id).and_then(Option::as_ref)
+    }
+
+    fn nm(&self) -> usize {
+        self.models.len() * self.config.bag_size
+    }
+
     /// Observation node `id` after the last search (`None` out of range).
     pub fn observation_node(&self, id: usize) -> Option<ObservationNodeInfo> {
         if id >= self.n_h {
             return None;
         }
-        let n = self.models.len();
+        let (n, m) = (self.models.len(), self.config.bag_size);
         let parent = (self.h_parent[id] != NONE).then(|| {
             let a = self.h_parent[id] as usize;
             (self.a_parent[a] as usize, a)
         });
-        let mut probs = Vec::with_capacity(n);
-        if !probs_from_log_sums(&self.h_log_w[id * n..(id + 1) * n], &mut probs) {
-            probs.clone_from(&self.root_probs);
-        }
-        let mut prev = 0.0;
-        let particles = self.h_particles[id]
+        let probs = self.h_log_b[id * n..(id + 1) * n]
             .iter()
-            .map(|p| {
-                let w = p.cum - prev;
-                prev = p.cum;
-                (p.h as usize, w)
-            })
+            .map(|l| l.exp())
             .collect();
+        let (mut ess, mut particles) = (Vec::new(), Vec::new());
+        if id > 0 {
+            let cum = &self.h_cum[(id - 1) * self.nm()..id * self.nm()];
+            for h in 0..n {
+                let seg = &cum[h * m..(h + 1) * m];
+                ess.push(ess_of(seg));
+                let mut prev = 0.0;
+                for &c in seg {
+                    particles.push((h, (c - prev).ln() + self.h_max_ll[(id - 1) * n + h]));
+                    prev = c;
+                }
+            }
+        }
         Some(ObservationNodeInfo {
             parent,
             t: self.t0 + self.h_level[id] as usize,
             backups: self.h_backups[id],
+            count: self.h_count[id],
             hypothesis_probs: probs,
+            ess,
             reward: self.h_reward[id],
             decided: self.h_decision[id].is_some(),
             particles,
@@ -587,18 +643,23 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         rng: &mut R,
     ) -> Result<(P::Action, PlanInfo<P::Action>)> {
         let start = Instant::now();
+        let budget = Budget::new(
+            self.config.search.tree_queries,
+            self.config.search.max_time,
+            self.config.search.max_cpu,
+            start,
+        );
         self.clear();
         self.set_root(b)?;
-        let reserve = (self.config.tree_queries as usize).min(crate::MAX_RESERVE) + 1;
+        let reserve = (self.config.search.tree_queries as usize).min(crate::MAX_RESERVE) + 1;
         self.reserve(reserve);
         let root_decision = b.decision();
-        self.push_h(None, 0.0, NONE, 0, root_decision);
+        self.push_root(root_decision);
         let depth = self.effective_depth();
-        let (tree_queries, max_time) = (self.config.tree_queries, self.config.max_time);
-        let queries = match run_queries(tree_queries, max_time, start, || {
+        let queries = match run_queries(budget, || {
             let (h, s) = self.sample_root(b, rng);
             if !self.models[h].is_terminal(&s) {
-                self.simulate(b, 0, h, &s, depth, 0, root_decision, rng)?;
+                self.simulate(b, (0, h, s, 0.0), depth, root_decision, rng)?;
             }
             Ok(())
         }) {
@@ -620,35 +681,46 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
     fn clear(&mut self) {
         self.tree.clear();
         self.h_obs.clear();
-        self.h_ref.clear();
-        self.h_log_w.clear();
+        self.h_log_b.clear();
+        self.h_cum.clear();
+        self.h_max_ll.clear();
+        self.h_hash.clear();
         self.h_parent.clear();
         self.h_level.clear();
         self.h_reward.clear();
         self.h_backups.clear();
+        self.h_count.clear();
         self.h_decision.clear();
         self.a_parent.clear();
         self.a_base.clear();
         self.a_reward.clear();
+        self.a_bag.clear();
+        self.a_generated.clear();
+        self.bag.clear();
         self.n_h = 0;
         self.depth_reached = 0;
     }
 
     fn reserve(&mut self, n: usize) {
+        let per_node = self.models.len();
         self.tree.reserve(n, n);
         let h = n.saturating_sub(self.h_obs.len());
         self.h_obs.reserve(h);
-        self.h_ref.reserve(h);
-        self.h_log_w.reserve(h * self.models.len());
+        self.h_log_b.reserve(h * per_node);
+        self.h_max_ll.reserve(h * per_node);
+        self.h_hash.reserve(h);
         self.h_parent.reserve(h);
         self.h_level.reserve(h);
         self.h_reward.reserve(h);
         self.h_backups.reserve(h);
+        self.h_count.reserve(h);
         self.h_decision.reserve(h);
         let a = n.saturating_sub(self.a_parent.len());
         self.a_parent.reserve(a);
         self.a_base.reserve(a);
         self.a_reward.reserve(a);
+        self.a_bag.reserve(a);
+        self.a_generated.reserve(a);
     }
 
     /// Reads `b_H`, `t` from the root belief (checked against the models).
@@ -669,21 +741,22 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                 "ln b_H must be finite or -inf",
             ));
         }
-        let mut probs = std::mem::take(&mut self.root_probs);
-        if !probs_from_log_sums(logs, &mut probs) {
+        let z = log_sum_exp(logs);
+        if !z.is_finite() {
             return Err(Error::invalid(
                 "belief",
                 format!("{logs:?}"),
                 "b_H has no mass",
             ));
         }
+        self.root_probs.clear();
+        self.root_probs.extend(logs.iter().map(|l| (l - z).exp()));
         self.root_cum.clear();
         let mut acc = 0.0;
-        for p in &probs {
+        for p in &self.root_probs {
             acc += p;
             self.root_cum.push(acc);
         }
-        self.root_probs = probs;
         self.t0 = b.t();
         Ok(())
     }
@@ -694,195 +767,138 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         b: &B,
         rng: &mut R,
     ) -> (usize, P::State) {
+        let h = self.sample_root_hypothesis(rng);
+        (h, b.sample_state(h, &self.models[h], rng))
+    }
+
+    /// The root node: the real `b_H`, no cloud of its own (its particles come from the belief).
+    fn push_root(&mut self, decision: Option<Decision>) {
+        self.tree.push_state();
+        self.h_obs.push(None);
+        for p in &self.root_probs {
+            self.h_log_b.push(p.ln());
+        }
+        self.h_hash.push(0);
+        self.h_parent.push(NONE);
+        self.h_level.push(0);
+        self.h_reward.push(0.0);
+        self.h_backups.push(0);
+        self.h_count.push(1);
+        self.h_decision.push(decision);
+        self.n_h = 1;
+    }
+
+    /// A new observation node under action `anode` with the belief in `self.scored`.
+    fn push_child(
+        &mut self,
+        anode: u32,
+        obs: P::Observation,
+        level: usize,
+        rho: f64,
+        decision: Option<Decision>,
+    ) -> u32 {
+        let id = self.n_h as u32;
+        self.tree.push_state();
+        self.h_obs.push(Some(obs));
+        self.h_log_b.extend_from_slice(&self.scored.log_b);
+        self.h_cum.extend_from_slice(&self.scored.cum);
+        self.h_max_ll.extend_from_slice(&self.scored.max_ll);
+        self.h_hash.push(self.scored.hash);
+        self.h_parent.push(anode);
+        self.h_level.push(level as u32);
+        self.h_reward.push(rho);
+        self.h_backups.push(0);
+        self.h_count.push(1);
+        self.h_decision.push(decision);
+        self.tree.link_child(anode, id);
+        self.n_h += 1;
+        id
+    }
+
+    fn push_action(&mut self, h: u32, a: P::Action) {
+        let (n, v) = (self.config.search.init_n, self.config.search.init_v);
+        self.tree.add_action(h, a, n, v);
+        self.a_parent.push(h);
+        self.a_base.push(n as f64 * v);
+        self.a_reward.push(0.0);
+        self.a_bag.push(NONE);
+        self.a_generated.push(0);
+    }
+
+    /// Draws a particle of hypothesis `k` from node `node`'s cloud (the root: from the real
+    /// belief): `(state, base reward of the step into the node)`.
+    fn draw_from_cloud<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
+        &self,
+        root: &B,
+        node: usize,
+        k: usize,
+        rng: &mut R,
+    ) -> (P::State, f64) {
+        if node == 0 {
+            return (root.sample_state(k, &self.models[k], rng), 0.0);
+        }
+        let m = self.config.bag_size;
+        let base = (node - 1) * self.nm() + k * m;
+        let i = draw_cum(&self.h_cum[base..base + m], rng);
+        let bag = self.a_bag[self.h_parent[node] as usize] as usize;
+        let p = &self.bag[bag + k * m + i];
+        (p.next.clone(), p.reward)
+    }
+
+    /// Draws a particle `(h, state, reward)` of node `node`: `h ~ b_H(node)`, the state from
+    /// its cloud of `h` (the root: from the real belief).
+    fn draw_particle<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
+        &self,
+        root: &B,
+        node: usize,
+        rng: &mut R,
+    ) -> (usize, P::State, f64) {
+        let n = self.models.len();
+        let k = if node == 0 {
+            self.sample_root_hypothesis(rng)
+        } else {
+            draw_hypothesis(&self.h_log_b[node * n..(node + 1) * n], rng)
+        };
+        let (s, r) = self.draw_from_cloud(root, node, k, rng);
+        (k, s, r)
+    }
+
+    /// `h ~ b_H` of the real belief.
+    fn sample_root_hypothesis<R: Rng + ?Sized>(&self, rng: &mut R) -> usize {
         let u = rng.random::<f64>() * self.root_cum[self.root_cum.len() - 1];
         let h = self
             .root_cum
             .partition_point(|&c| c <= u)
             .min(self.models.len() - 1);
         // Rounding could land on a zero-mass tail: take the last hypothesis with mass.
-        let h = if self.root_probs[h] > 0.0 {
+        if self.root_probs[h] > 0.0 {
             h
         } else {
             self.root_probs.iter().rposition(|p| *p > 0.0).unwrap_or(0)
-        };
-        (h, b.sample_state(h, &self.models[h], rng))
+        }
     }
 
-    fn push_h(
+    fn expand_actions<R: Rng + ?Sized>(
         &mut self,
-        obs: Option<P::Observation>,
-        ll_ref: f64,
-        parent: u32,
-        level: usize,
-        decision: Option<Decision>,
-    ) -> u32 {
-        let id = self.n_h;
-        self.tree.push_state();
-        self.h_obs.push(obs);
-        self.h_ref.push(ll_ref);
-        if id < self.h_particles.len() {
-            self.h_particles[id].clear();
-        } else {
-            self.h_particles.push(Vec::with_capacity(4));
-        }
-        if id == 0 {
-            for p in &self.root_probs {
-                self.h_log_w.push(p.ln());
-            }
-        } else {
-            self.h_log_w
-                .extend(std::iter::repeat_n(f64::NEG_INFINITY, self.models.len()));
-        }
-        self.h_parent.push(parent);
-        self.h_level.push(level as u32);
-        self.h_reward.push(0.0);
-        self.h_backups.push(0);
-        self.h_decision.push(decision);
-        self.n_h += 1;
-        id as u32
-    }
-
-    fn push_action(&mut self, h: u32, a: P::Action) {
-        let (n, v) = (self.config.init_n, self.config.init_v);
-        self.tree.add_action(h, a, n, v);
-        self.a_parent.push(h);
-        self.a_base.push(n as f64 * v);
-        self.a_reward.push(0.0);
-    }
-
-    /// Adds particle `(k, sp)` with base reward `r` and log weight `ll` to node `c`.
-    fn insert(&mut self, c: usize, k: usize, sp: P::State, r: f64, ll: f64) {
-        let n = self.models.len();
-        log_add(&mut self.h_log_w[c * n + k], ll);
-        let mut w = (ll - self.h_ref[c]).exp();
-        let ps = &mut self.h_particles[c];
-        if w > 1e200 {
-            let scale = (self.h_ref[c] - ll).exp();
-            for p in ps.iter_mut() {
-                p.cum *= scale;
-            }
-            self.h_ref[c] = ll;
-            w = 1.0;
-        }
-        let prev = ps.last().map_or(0.0, |p| p.cum);
-        ps.push(Particle {
-            h: k as u32,
-            state: sp,
-            reward: r,
-            cum: prev + w,
-        });
-    }
-
-    /// `(w rho_H, own decision)` of node `c` whose path decision (before it) is `before`.
-    fn evaluate(&mut self, c: usize, before: Option<Decision>) -> (f64, Option<Decision>) {
-        let n = self.models.len();
-        let mut probs = std::mem::take(&mut self.scratch);
-        if !probs_from_log_sums(&self.h_log_w[c * n..(c + 1) * n], &mut probs) {
-            probs.clone_from(&self.root_probs);
-        }
-        let t = self.t0 + self.h_level[c] as usize;
-        let own = self.reward.rule().test(&probs, t);
-        let rho = self.reward.weighted(&probs, t, before, before.or(own));
-        self.scratch = probs;
-        (rho, own)
-    }
-
-    /// Sets node `m`'s reward, rescoring the returns of its ancestors that used the old one.
-    fn set_reward(&mut self, m: usize, new: f64) {
-        let old = self.h_reward[m];
-        self.h_reward[m] = new;
-        let n = self.h_backups[m];
-        if n == 0 || new == old {
-            return;
-        }
-        let mut coef = n as f64 * (new - old);
-        let mut a = self.h_parent[m];
-        while a != NONE {
-            let ai = a as usize;
-            self.a_reward[ai] += coef;
-            self.tree.a_q[ai] = (self.a_base[ai] + self.a_reward[ai]) / self.tree.a_n[ai] as f64;
-            coef *= self.gamma;
-            a = self.h_parent[self.a_parent[ai] as usize];
-        }
-    }
-
-    /// Re-evaluates node `c` after an insertion (path decision `before`), and, for the
-    /// resolution-time reward, the first decided nodes below it when its own decision flipped.
-    fn refresh(&mut self, c: usize, before: Option<Decision>) {
-        let was_decided = self.h_decision[c].is_some();
-        let (rho, own) = self.evaluate(c, before);
-        self.set_reward(c, rho);
-        self.h_decision[c] = own;
-        if self.reward.kind() == HypothesisRewardKind::ResolutionTime
-            && before.is_none()
-            && was_decided != own.is_some()
-        {
-            self.refresh_below(c, own);
-        }
-    }
-
-    /// Re-evaluates the nodes below `c` down to (and including) the first decided node of each
-    /// branch, with path decision `before` (which changed).
-    fn refresh_below(&mut self, c: usize, before: Option<Decision>) {
-        let mut stack = std::mem::take(&mut self.stack);
-        stack.clear();
-        stack.push(c as u32);
-        while let Some(x) = stack.pop() {
-            let mut a = self.tree.s_first_action[x as usize];
-            while a != NONE {
-                let mut m = self.tree.a_first_child[a as usize];
-                while m != NONE {
-                    let mi = m as usize;
-                    let (rho, own) = self.evaluate(mi, before);
-                    self.set_reward(mi, rho);
-                    self.h_decision[mi] = own;
-                    if own.is_none() {
-                        stack.push(m);
-                    }
-                    m = self.tree.s_next_sibling[mi];
-                }
-                a = self.tree.a_next_sibling[a as usize];
-            }
-        }
-        self.stack = stack;
-    }
-
-    /// Draws a particle `(h, state)` of node `h_node` (the root: from the real belief).
-    fn draw_particle<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
-        &self,
-        root: &B,
-        h_node: usize,
-        rng: &mut R,
-    ) -> (usize, P::State) {
-        let ps = &self.h_particles[h_node];
-        if h_node == 0 || ps.is_empty() {
-            self.sample_root(root, rng)
-        } else {
-            let p = &ps[sample_index(ps, rng)];
-            (p.h as usize, p.state.clone())
-        }
-    }
-
-    fn expand_actions<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
-        &mut self,
-        root: &B,
         h: u32,
+        k: usize,
+        s: &P::State,
         level: usize,
         rng: &mut R,
     ) {
         let hi = h as usize;
-        if self.config.enable_action_pw {
+        let cfg = &self.config.search;
+        if cfg.enable_action_pw {
             let n_act = self.tree.s_n_actions[hi];
             let total = self.tree.s_total_n[hi];
-            if widens(n_act, total, self.config.k_action, self.config.alpha_action) {
-                let (k, s) = self.draw_particle(root, hi, rng);
+            if widens(n_act, total, cfg.k_action, cfg.alpha_action) {
                 let info = NodeInfo {
                     is_root: h == 0,
                     children: n_act as usize,
                     visits: total,
                     depth: level,
                 };
-                let a = self.generator.next_action(&self.models[k], &s, info, rng);
+                let a = self.generator.next_action(&self.models[k], s, info, rng);
                 self.push_action(h, a);
             }
         } else if self.tree.s_n_actions[hi] == 0 {
@@ -900,48 +916,198 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         }
     }
 
-    fn likelihood(
-        &self,
-        k: usize,
-        s: &P::State,
-        ai: usize,
-        sp: &P::State,
-        o: &P::Observation,
-    ) -> Result<f64> {
-        let ll = self.models[k].observation_log_likelihood(s, &self.tree.a_action[ai], sp, o);
-        if ll.is_nan() || ll == f64::INFINITY {
-            return Err(Error::Model(format!(
-                "observation_log_likelihood returned {ll} (hypothesis {k})"
-            )));
-        }
-        Ok(ll)
-    }
-
-    /// One simulation of particle `(k, s)` from node `h` with `d` steps to go; returns the base and
-    /// hypothesis-reward parts of the discounted return.
-    #[allow(clippy::too_many_arguments)]
-    fn simulate<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
+    /// Draws action node `anode`'s bag at its first simulation: `M` particles per hypothesis from
+    /// its parent node's clouds (the root: the real belief), each stepped by its model.
+    fn ensure_bag<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &mut self,
         root: &B,
-        h: u32,
+        anode: u32,
+        rng: &mut R,
+    ) -> Result<()> {
+        let ai = anode as usize;
+        if self.a_bag[ai] != NONE {
+            return Ok(());
+        }
+        let parent = self.a_parent[ai] as usize;
+        self.a_bag[ai] = self.bag.len() as u32;
+        for k in 0..self.models.len() {
+            for _ in 0..self.config.bag_size {
+                let (state, _) = self.draw_from_cloud(root, parent, k, rng);
+                let (m, a) = (&self.models[k], &self.tree.a_action[ai]);
+                let (next, reward) = if m.is_terminal(&state) {
+                    (state.clone(), 0.0)
+                } else {
+                    let next = m.transition(&state, a, rng);
+                    let r = m.reward(&state, a, &next);
+                    (next, r)
+                };
+                check_reward(reward)?;
+                self.bag.push(BagParticle {
+                    state,
+                    next,
+                    reward,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Scores observation `o` against action node `anode`'s bag into `self.scored`: the child's
+    /// `ln b_H` (parent's `ln b_H` plus the per-hypothesis log mean likelihood, normalised; the
+    /// parent's when no particle explains `o`), its cloud weights and the gate.
+    fn score(&mut self, anode: u32, o: &P::Observation) -> Result<()> {
+        let (n, m) = (self.models.len(), self.config.bag_size);
+        let ai = anode as usize;
+        let parent = self.a_parent[ai] as usize;
+        let bag = self.a_bag[ai] as usize;
+        let mut sc = std::mem::take(&mut self.scored);
+        sc.log_b.clear();
+        sc.cum.clear();
+        sc.max_ll.clear();
+        let a = &self.tree.a_action[ai];
+        for k in 0..n {
+            let prior_k = self.h_log_b[parent * n + k];
+            let seg = sc.cum.len();
+            let mut max = f64::NEG_INFINITY;
+            for p in &self.bag[bag + k * m..bag + (k + 1) * m] {
+                let ll = if prior_k == f64::NEG_INFINITY {
+                    f64::NEG_INFINITY
+                } else {
+                    self.models[k].observation_log_likelihood(&p.state, a, &p.next, o)
+                };
+                if ll.is_nan() || ll == f64::INFINITY {
+                    self.scored = sc;
+                    return Err(Error::Model(format!(
+                        "observation_log_likelihood returned {ll} (hypothesis {k})"
+                    )));
+                }
+                max = max.max(ll);
+                sc.cum.push(ll);
+            }
+            // Log-likelihoods to cumulative weights relative to the hypothesis' largest.
+            let mut acc = 0.0;
+            for x in &mut sc.cum[seg..] {
+                acc += if max.is_finite() {
+                    (*x - max).exp()
+                } else {
+                    0.0
+                };
+                *x = acc;
+            }
+            sc.max_ll.push(max);
+            // ln L_k = max + ln(mean of the relative weights).
+            sc.log_b.push(if max.is_finite() {
+                max + (acc / m as f64).ln()
+            } else {
+                f64::NEG_INFINITY
+            });
+        }
+        // ln b_H(c) = ln b_H(parent) + ln L_k - max_k ln L_k, normalised: an observation every
+        // particle explains equally leaves the parent's ln b_H (to rounding in the normaliser).
+        let max_l = sc.log_b.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        sc.gate = max_l.is_finite();
+        let prior = &self.h_log_b[parent * n..(parent + 1) * n];
+        if sc.gate {
+            for (l, p) in sc.log_b.iter_mut().zip(prior) {
+                *l = if *l == f64::NEG_INFINITY {
+                    f64::NEG_INFINITY
+                } else {
+                    p + (*l - max_l)
+                };
+            }
+            let z = log_sum_exp(&sc.log_b);
+            for l in &mut sc.log_b {
+                *l -= z;
+            }
+            let min_ess = self.config.min_ess;
+            for k in 0..n {
+                if sc.log_b[k].exp() >= IN_PLAY && ess_of(&sc.cum[k * m..(k + 1) * m]) < min_ess {
+                    sc.gate = false;
+                }
+            }
+        } else {
+            // No particle explains `o`: keep the parent's belief, decide nothing.
+            sc.log_b.clear();
+            sc.log_b.extend_from_slice(prior);
+        }
+        sc.hash = sc.log_b.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, l| {
+            (h ^ l.to_bits()).wrapping_mul(0x0100_0000_01b3)
+        });
+        self.scored = sc;
+        Ok(())
+    }
+
+    /// The existing child of `anode` whose belief equals `self.scored` (a repeated observation).
+    fn find_repeat(&self, anode: u32) -> Option<u32> {
+        let nm = self.nm();
+        let n = self.models.len();
+        let mut c = self.tree.a_first_child[anode as usize];
+        while c != NONE {
+            let ci = c as usize;
+            if self.h_hash[ci] == self.scored.hash
+                && self.h_log_b[ci * n..(ci + 1) * n] == self.scored.log_b[..]
+                && self.h_cum[(ci - 1) * nm..ci * nm] == self.scored.cum[..]
+            {
+                return Some(c);
+            }
+            c = self.tree.s_next_sibling[ci];
+        }
+        None
+    }
+
+    /// `(w rho_H, decision)` of a new node at `level` with the belief in `self.scored`, below
+    /// path decision `before`: it counts as decided only when the gate held.
+    fn evaluate(&mut self, level: usize, before: Option<Decision>) -> (f64, Option<Decision>) {
+        if self.reward.weight() <= 0.0 {
+            return (0.0, None);
+        }
+        let t = self.t0 + level;
+        self.probs.clear();
+        self.probs.extend(self.scored.log_b.iter().map(|l| l.exp()));
+        let own = if self.scored.gate {
+            self.reward.rule().test(&self.probs, t)
+        } else {
+            None
+        };
+        let rho = self.reward.weighted(&self.probs, t, before, before.or(own));
+        (rho, own)
+    }
+
+    /// An existing child of `anode`, drawn in proportion to how often its observation was
+    /// generated (uniformly while none repeated).
+    fn pick_child<R: Rng + ?Sized>(&self, anode: u32, rng: &mut R) -> u32 {
+        let ai = anode as usize;
+        let n_children = self.tree.a_n_children[ai];
+        if self.a_generated[ai] == u64::from(n_children) {
+            return self.tree.nth_child(anode, rng.random_range(0..n_children));
+        }
+        let mut t = rng.random_range(0..self.a_generated[ai]);
+        let mut c = self.tree.a_first_child[ai];
+        loop {
+            let next = self.tree.s_next_sibling[c as usize];
+            if t < self.h_count[c as usize] || next == NONE {
+                return c;
+            }
+            t -= self.h_count[c as usize];
+            c = next;
+        }
+    }
+
+    /// The widening step from particle `(k, s)` under `anode`: a fresh step and observation;
+    /// a repeated observation continues in its existing child with the simulated particle, a
+    /// new one makes a node and ends the query with the leaf value. Returns the base and
+    /// hypothesis-reward parts of the return, or where to continue.
+    fn widen<R: Rng + ?Sized>(
+        &mut self,
+        anode: u32,
         k: usize,
         s: &P::State,
         d: usize,
-        level: usize,
         before: Option<Decision>,
         rng: &mut R,
-    ) -> Result<(f64, f64)> {
-        self.depth_reached = self.depth_reached.max(level);
-        if d == 0 || self.models[k].is_terminal(s) {
-            return Ok((0.0, 0.0));
-        }
-        self.expand_actions(root, h, level, rng);
-        let anode = self
-            .tree
-            .select_ucb(h, self.config.criterion.c, false, "v", rng)?;
+    ) -> Result<std::result::Result<(f64, f64), Continue<P::State>>> {
         let ai = anode as usize;
-        let gamma = self.gamma;
-        let with_rho = self.reward.weight() > 0.0;
+        let level = self.h_level[self.a_parent[ai] as usize] as usize;
         let (sp, o, r) = {
             let (m, a) = (&self.models[k], &self.tree.a_action[ai]);
             let sp = m.transition(s, a, rng);
@@ -950,85 +1116,85 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             (sp, o, r)
         };
         check_reward(r)?;
-        let n_children = self.tree.a_n_children[ai];
-        let widen = n_children == 0
-            || widens(
-                n_children,
-                self.tree.a_n[ai],
-                self.config.k_observation,
-                self.config.alpha_observation,
-            );
-        let (base, rho) = if widen {
-            let ll = self.likelihood(k, s, ai, &sp, &o)?;
-            let v = if d <= 1 || self.models[k].is_terminal(&sp) {
-                0.0
-            } else {
-                self.estimate.estimate(&self.models[k], &sp, d - 1, rng)?
-            };
-            check_value(v)?;
-            let c = self.push_h(
-                None,
-                if ll.is_finite() { ll } else { 0.0 },
-                anode,
-                level + 1,
-                None,
-            ) as usize;
-            self.insert(c, k, sp, r, ll);
-            for _ in 1..self.config.bag_size {
-                let (k2, s2) = self.draw_particle(root, h as usize, rng);
-                if self.models[k2].is_terminal(&s2) {
-                    continue;
-                }
-                let (sp2, r2) = {
-                    let (m, a) = (&self.models[k2], &self.tree.a_action[ai]);
-                    let sp2 = m.transition(&s2, a, rng);
-                    let r2 = m.reward(&s2, a, &sp2);
-                    (sp2, r2)
-                };
-                check_reward(r2)?;
-                let ll2 = self.likelihood(k2, &s2, ai, &sp2, &o)?;
-                self.insert(c, k2, sp2, r2, ll2);
-            }
-            self.h_obs[c] = Some(o);
-            self.tree.link_child(anode, c as u32);
-            self.depth_reached = self.depth_reached.max(level + 1);
-            let rho = if with_rho {
-                let (rho, own) = self.evaluate(c, before);
-                self.h_reward[c] = rho;
-                self.h_decision[c] = own;
-                rho
-            } else {
-                0.0
-            };
-            self.h_backups[c] = 1;
-            (r + gamma * v, rho)
+        self.score(anode, &o)?;
+        self.a_generated[ai] += 1;
+        if let Some(c) = self.find_repeat(anode) {
+            self.h_count[c as usize] += 1;
+            return Ok(Err((c, k, sp, r)));
+        }
+        let v = if d <= 1 || self.models[k].is_terminal(&sp) {
+            0.0
         } else {
-            let c = self.tree.nth_child(anode, rng.random_range(0..n_children)) as usize;
-            let ll = {
-                let oc = self.h_obs[c]
-                    .as_ref()
-                    .ok_or_else(|| Error::Planner("observation node without observation".into()))?;
-                self.likelihood(k, s, ai, &sp, oc)?
-            };
-            self.insert(c, k, sp, r, ll);
-            if with_rho {
-                self.refresh(c, before);
-            }
-            let (k2, s2, r2) = {
-                let ps = &self.h_particles[c];
-                let p = &ps[sample_index(ps, rng)];
-                (p.h as usize, p.state.clone(), p.reward)
-            };
-            let below = before.or(self.h_decision[c]);
-            let (gb, gr) = self.simulate(root, c as u32, k2, &s2, d - 1, level + 1, below, rng)?;
-            self.h_backups[c] += 1;
-            (r2 + gamma * gb, self.h_reward[c] + gamma * gr)
+            self.estimate.estimate(&self.models[k], &sp, d - 1, rng)?
         };
+        check_value(v)?;
+        let (rho, own) = self.evaluate(level + 1, before);
+        let c = self.push_child(anode, o, level + 1, rho, own);
+        self.h_backups[c as usize] = 1;
+        self.depth_reached = self.depth_reached.max(level + 1);
+        Ok(Ok((r + self.gamma * v, rho)))
+    }
+
+    /// Adds one return `(base, rho)` to action node `anode` under node `h`.
+    fn backup(&mut self, h: u32, anode: u32, base: f64, rho: f64) {
+        let ai = anode as usize;
         self.tree.a_n[ai] += 1;
         self.tree.s_total_n[h as usize] += 1;
         self.a_base[ai] += base;
         self.a_reward[ai] += rho;
         self.tree.a_q[ai] = (self.a_base[ai] + self.a_reward[ai]) / self.tree.a_n[ai] as f64;
+    }
+
+    /// One simulation of particle `(k, s)` at node `h` (`at = (h, k, s, _)`) with `d` steps to
+    /// go below path decision `before`; returns the base and hypothesis-reward parts of the
+    /// discounted return.
+    fn simulate<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
+        &mut self,
+        root: &B,
+        at: Continue<P::State>,
+        d: usize,
+        before: Option<Decision>,
+        rng: &mut R,
+    ) -> Result<(f64, f64)> {
+        let (h, k, s, _) = at;
+        let level = self.h_level[h as usize] as usize;
+        self.depth_reached = self.depth_reached.max(level);
+        if d == 0 || self.models[k].is_terminal(&s) {
+            return Ok((0.0, 0.0));
+        }
+        self.expand_actions(h, k, &s, level, rng);
+        let c = self.config.search.criterion.c;
+        let anode = self.tree.select_ucb(h, c, false, "v", rng)?;
+        self.ensure_bag(root, anode, rng)?;
+        let cfg = &self.config.search;
+        let ai = anode as usize;
+        let n_children = self.tree.a_n_children[ai];
+        let widen = n_children == 0
+            || widens(
+                n_children,
+                self.tree.a_n[ai],
+                cfg.k_observation,
+                cfg.alpha_observation,
+            );
+        let next = if widen {
+            match self.widen(anode, k, &s, d, before, rng)? {
+                Ok((base, rho)) => {
+                    self.backup(h, anode, base, rho);
+                    return Ok((base, rho));
+                }
+                Err(next) => next,
+            }
+        } else {
+            let c = self.pick_child(anode, rng);
+            let (k2, s2, r2) = self.draw_particle(root, c as usize, rng);
+            (c, k2, s2, r2)
+        };
+        let (c, r) = (next.0 as usize, next.3);
+        let below = before.or(self.h_decision[c]);
+        let (gb, gr) = self.simulate(root, next, d - 1, below, rng)?;
+        self.h_backups[c] += 1;
+        let (base, rho) = (r + self.gamma * gb, self.h_reward[c] + self.gamma * gr);
+        self.backup(h, anode, base, rho);
         Ok((base, rho))
     }
 }

@@ -4,9 +4,10 @@
 //! weighted `(state, reward)` samples, weighted by the likelihood of the node's observation, and
 //! simulations continue from a sample drawn by cumulative weight.
 
+use crate::budget::{Budget, run_queries};
 use crate::tree::{
     Arena, best_by_q, check_action_space, check_budget, check_reward, check_value, check_widening,
-    run_queries, widens,
+    widens,
 };
 use crate::{NodeInfo, check_finite_min};
 use mdh_core::{
@@ -50,6 +51,14 @@ pub struct PomcpowConfig {
         serde(rename = "max_time_s", with = "crate::seconds")
     )]
     pub max_time: Option<Duration>,
+    /// Optional budget of the planning thread's CPU time per call (Unix), which other
+    /// processes' load does not stretch; the search stops at whichever budget runs out first.
+    /// Default none.
+    #[cfg_attr(
+        feature = "serde",
+        serde(rename = "max_cpu_s", with = "crate::seconds")
+    )]
+    pub max_cpu: Option<Duration>,
     /// Depth cap. Default unbounded (the `eps` rule then decides).
     pub max_depth: usize,
     /// The search depth is also capped at the smallest `d` with `gamma^d < eps`. Default 0.01.
@@ -79,6 +88,7 @@ impl Default for PomcpowConfig {
         Self {
             tree_queries: 1000,
             max_time: None,
+            max_cpu: None,
             max_depth: usize::MAX,
             eps: 0.01,
             criterion: MaxUcb { c: 1.0 },
@@ -96,7 +106,7 @@ impl Default for PomcpowConfig {
 impl PomcpowConfig {
     /// Checks every option; the error names the offending field.
     pub fn validate(&self) -> Result<()> {
-        check_budget(self.tree_queries, self.max_time)?;
+        check_budget(self.tree_queries, self.max_time, self.max_cpu)?;
         if self.max_depth == 0 {
             return Err(Error::invalid("max_depth", 0, "must be at least 1"));
         }
@@ -722,8 +732,9 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pla
         self.push_h(None, 0.0);
         self.depth_reached = 0;
         let depth = self.effective_depth();
-        let (tree_queries, max_time) = (self.config.tree_queries, self.config.max_time);
-        let queries = match run_queries(tree_queries, max_time, start, || {
+        let c = &self.config;
+        let budget = Budget::new(c.tree_queries, c.max_time, c.max_cpu, start);
+        let queries = match run_queries(budget, || {
             let s = b.sample(rng);
             if !self.pomdp.is_terminal(s) {
                 self.simulate(b, 0, s, depth, 0, rng)?;

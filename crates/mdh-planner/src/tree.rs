@@ -5,7 +5,7 @@
 use crate::NONE;
 use mdh_core::{ActionStats, Actions, Error, PlanInfo, Result};
 use rand::{Rng, RngExt};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The arena of a search tree as a struct of arrays: "state" nodes (DPW's states, POMCPOW's
 /// observation nodes) and the action nodes under them, linked through integer ids. The planners
@@ -250,28 +250,6 @@ pub(crate) fn widens(children: u32, visits: u64, k: f64, alpha: f64) -> bool {
     f64::from(children) <= k * (visits as f64).powf(alpha)
 }
 
-/// Runs `query` until `tree_queries` queries are done or `max_time` (measured from `start`) has
-/// passed, checking the time after each query; returns the number of queries run, or the first
-/// error.
-pub(crate) fn run_queries<F: FnMut() -> Result<()>>(
-    tree_queries: u64,
-    max_time: Option<Duration>,
-    start: Instant,
-    mut query: F,
-) -> Result<u64> {
-    let mut queries = 0;
-    while queries < tree_queries {
-        query()?;
-        queries += 1;
-        if let Some(t) = max_time
-            && start.elapsed() >= t
-        {
-            break;
-        }
-    }
-    Ok(queries)
-}
-
 /// The best action by `Q` among visited actions (all actions when none was visited); the first
 /// one on ties.
 pub(crate) fn best_by_q<A: Clone>(root: &[ActionStats<A>]) -> Option<A> {
@@ -285,8 +263,13 @@ pub(crate) fn best_by_q<A: Clone>(root: &[ActionStats<A>]) -> Option<A> {
         .map(|a| a.action.clone())
 }
 
-/// Checks the budget options: `tree_queries` in `1..2^30`, `max_time` positive when set.
-pub(crate) fn check_budget(tree_queries: u64, max_time: Option<Duration>) -> Result<()> {
+/// Checks the budget options: `tree_queries` in `1..2^30`, `max_time` and `max_cpu` positive
+/// when set (and the CPU clock readable).
+pub(crate) fn check_budget(
+    tree_queries: u64,
+    max_time: Option<Duration>,
+    max_cpu: Option<Duration>,
+) -> Result<()> {
     if tree_queries == 0 {
         return Err(Error::invalid("tree_queries", 0, "must be at least 1"));
     }
@@ -306,7 +289,7 @@ pub(crate) fn check_budget(tree_queries: u64, max_time: Option<Duration>) -> Res
             "must be positive (or none)",
         ));
     }
-    Ok(())
+    crate::budget::check_cpu_budget(max_cpu)
 }
 
 /// Checks a widening pair: `k` finite and positive, `alpha` in `[0, 1]`.

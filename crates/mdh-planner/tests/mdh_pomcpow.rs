@@ -1,7 +1,8 @@
-//! MdhPomcpow on a small problem with an exact root belief: node beliefs are the normalised
-//! particle weights by hypothesis, the incrementally kept rewards and value sums equal the ones
-//! recomputed from scratch, the resolution reward is paid at most once along any path, and the
-//! planner probes when the hypothesis reward is large and collects the base reward when it is 0.
+//! MdhPomcpow on a small problem with an exact root belief: each node's `b_H` is its parent's
+//! times the mean bag likelihood per hypothesis, its reward and decision (with the gate) and the
+//! action value sums equal the ones recomputed from scratch, the resolution reward is paid at
+//! most once along any path, and the planner probes when the hypothesis reward is large and
+//! collects the base reward when it is 0.
 #![allow(missing_docs)]
 
 use mdh_core::{
@@ -9,7 +10,7 @@ use mdh_core::{
     HypothesisReward, HypothesisRewardKind, JointBelief, MdhBmdp, ObservationModel, Planner, Pomdp,
     RandomPolicy, Update, Updater, negative_entropy, rng_from_seed,
 };
-use mdh_planner::{FoRollout, HypothesisWeights, MaxUcb, MdhPomcpow, MdhPomcpowConfig};
+use mdh_planner::{FoRollout, IN_PLAY, MaxUcb, MdhPomcpow, MdhPomcpowConfig, PomcpowConfig};
 use proptest::prelude::*;
 use rand::{Rng, RngExt};
 
@@ -118,14 +119,17 @@ fn reward(kind: HypothesisRewardKind, w: f64, tau: usize) -> HypothesisReward {
 
 fn config(queries: u64, k_obs: f64, alpha_obs: f64, bag: usize) -> MdhPomcpowConfig {
     MdhPomcpowConfig {
-        tree_queries: queries,
-        max_depth: 4,
-        criterion: MaxUcb { c: 5.0 },
-        enable_action_pw: false,
-        k_observation: k_obs,
-        alpha_observation: alpha_obs,
+        search: PomcpowConfig {
+            tree_queries: queries,
+            max_depth: 4,
+            criterion: MaxUcb { c: 5.0 },
+            enable_action_pw: false,
+            k_observation: k_obs,
+            alpha_observation: alpha_obs,
+            ..Default::default()
+        },
         bag_size: bag,
-        ..Default::default()
+        min_ess: 0.0,
     }
 }
 
@@ -135,19 +139,44 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
 }
 
-/// `b_H` from a node's particles, from scratch (`None` when no particle has weight).
-fn probs_from_particles(particles: &[(usize, f64)], n: usize) -> Option<Vec<f64>> {
-    let mut sums = vec![0.0; n];
-    for &(h, w) in particles {
-        sums[h] += w;
+/// `ln` of the mean of `exp(x)` (`-inf` when every entry is).
+fn log_mean_exp(xs: &[f64]) -> f64 {
+    let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return max;
     }
-    let total: f64 = sums.iter().sum();
-    (total > 0.0).then(|| sums.iter().map(|s| s / total).collect())
+    max + (xs.iter().map(|x| (x - max).exp()).sum::<f64>() / xs.len() as f64).ln()
+}
+
+/// A child's `b_H` from its parent's and its bag's log-likelihoods, from scratch: `b_H(h)`
+/// proportional to `b_parent(h) * mean_i p_h(o | particle i)`; `None` when nothing explains `o`.
+fn posterior(parent: &[f64], particles: &[(usize, f64)]) -> Option<Vec<f64>> {
+    let n = parent.len();
+    let post: Vec<f64> = (0..n)
+        .map(|h| {
+            let lls: Vec<f64> = particles.iter().filter(|p| p.0 == h).map(|p| p.1).collect();
+            parent[h] * log_mean_exp(&lls).exp()
+        })
+        .collect();
+    let total: f64 = post.iter().sum();
+    (total > 0.0).then(|| post.iter().map(|p| p / total).collect())
+}
+
+/// Effective sample size of hypothesis `h`'s particles.
+fn ess(particles: &[(usize, f64)], h: usize) -> f64 {
+    let lls: Vec<f64> = particles.iter().filter(|p| p.0 == h).map(|p| p.1).collect();
+    let max = lls.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if max == f64::NEG_INFINITY {
+        return 0.0;
+    }
+    let w: Vec<f64> = lls.iter().map(|l| (l - max).exp()).collect();
+    w.iter().sum::<f64>().powi(2) / w.iter().map(|x| x * x).sum::<f64>()
 }
 
 /// Checks every node of the last search against a recomputation from scratch; returns the
 /// from-scratch rewards by node.
 fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
+    let min_ess = p.config().min_ess;
     let r = *p.hypothesis_reward();
     let rule = *r.rule();
     let gamma = 0.9;
@@ -160,8 +189,11 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
     let mut probs = vec![root_probs.clone()];
     let mut own = vec![root.decision];
     for (i, node) in nodes.iter().enumerate().skip(1) {
-        assert!(!node.particles.is_empty());
-        let b = probs_from_particles(&node.particles, n).unwrap_or_else(|| root_probs.clone());
+        let (parent, _) = node.parent.unwrap();
+        assert!(parent < i, "parents come first");
+        assert_eq!(node.particles.len(), n * p.config().bag_size);
+        let explained = posterior(&probs[parent], &node.particles);
+        let b = explained.clone().unwrap_or_else(|| probs[parent].clone());
         for (x, y) in b.iter().zip(&node.hypothesis_probs) {
             assert!(
                 close(*x, *y),
@@ -169,7 +201,10 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
                 node.hypothesis_probs
             );
         }
-        own.push(rule.test(&b, node.t));
+        // The gate: some particle explains `o`, and every hypothesis in play has min_ess.
+        let gate = explained.is_some()
+            && (0..n).all(|h| b[h] < IN_PLAY || ess(&node.particles, h) >= min_ess);
+        own.push(if gate { rule.test(&b, node.t) } else { None });
         probs.push(b);
     }
     // Rewards with the path decision (root's real decision, else the first decided node).
@@ -177,7 +212,6 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
     let mut scratch = vec![0.0];
     for (i, node) in nodes.iter().enumerate().skip(1) {
         let (parent, _) = node.parent.unwrap();
-        assert!(parent < i, "parents come first");
         let b = if parent == 0 {
             root.decision
         } else {
@@ -222,37 +256,6 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
 
-    /// After any sequence of insertions, b_H is the normalised weight by hypothesis.
-    #[test]
-    fn hypothesis_weights_equal_normalised_particle_weights(
-        inserts in prop::collection::vec(
-            (0usize..3, prop_oneof![9 => -700.0f64..700.0, 1 => Just(f64::NEG_INFINITY)]),
-            1..60,
-        )
-    ) {
-        let mut w = HypothesisWeights::new(3);
-        let mut seen = Vec::new();
-        let mut out = Vec::new();
-        for &(h, l) in &inserts {
-            w.insert(h, l).unwrap();
-            seen.push((h, l));
-            let max = seen.iter().map(|x| x.1).fold(f64::NEG_INFINITY, f64::max);
-            let ok = w.probs_into(&mut out);
-            prop_assert_eq!(ok, max.is_finite());
-            if !ok {
-                continue;
-            }
-            let mut sums = [0.0; 3];
-            for &(h, l) in &seen {
-                sums[h] += (l - max).exp();
-            }
-            let total: f64 = sums.iter().sum();
-            for (p, s) in out.iter().zip(&sums) {
-                prop_assert!((p - s / total).abs() <= 1e-12, "{:?} vs {:?}", out, sums);
-            }
-        }
-    }
-
     /// After searches with any seed and widening, every node's b_H, reward and every action
     /// node's reward sum equal their from-scratch values (entropy and resolution-time rewards).
     #[test]
@@ -261,7 +264,8 @@ proptest! {
         n in 2usize..4,
         k_obs in 0.5f64..4.0,
         alpha_obs in 0.0f64..0.6,
-        bag in 1usize..4,
+        bag in 1usize..6,
+        gate in 0.0f64..1.0,
         resolution in any::<bool>(),
         t0 in 0usize..4,
     ) {
@@ -270,9 +274,10 @@ proptest! {
         } else {
             HypothesisRewardKind::NegativeEntropy
         };
+        let cfg = MdhPomcpowConfig { min_ess: gate * bag as f64, ..config(300, k_obs, alpha_obs, bag) };
         let mut p = MdhPomcpow::new(
             models(n, 50),
-            config(300, k_obs, alpha_obs, bag),
+            cfg,
             reward(kind, 7.0, 3),
             FoRollout(RandomPolicy),
         )
@@ -445,48 +450,34 @@ fn invalid_input_is_reported() {
             "{e}"
         );
     };
+    let search = |f: fn(&mut PomcpowConfig)| {
+        let mut c = MdhPomcpowConfig::default();
+        f(&mut c.search);
+        c
+    };
+    bad(search(|c| c.tree_queries = 0), "tree_queries");
+    bad(search(|c| c.max_depth = 0), "max_depth");
     bad(
-        MdhPomcpowConfig {
-            tree_queries: 0,
-            ..Default::default()
-        },
-        "tree_queries",
-    );
-    bad(
-        MdhPomcpowConfig {
-            max_depth: 0,
-            ..Default::default()
-        },
-        "max_depth",
-    );
-    bad(
-        MdhPomcpowConfig {
-            criterion: MaxUcb { c: f64::NAN },
-            ..Default::default()
-        },
+        search(|c| c.criterion = MaxUcb { c: f64::NAN }),
         "criterion.c",
     );
+    bad(search(|c| c.k_observation = 0.0), "k_observation");
+    bad(search(|c| c.alpha_action = 1.5), "alpha_action");
     bad(
-        MdhPomcpowConfig {
-            k_observation: 0.0,
-            ..Default::default()
-        },
-        "k_observation",
+        search(|c| c.max_cpu = Some(std::time::Duration::ZERO)),
+        "max_cpu",
     );
-    bad(
-        MdhPomcpowConfig {
-            alpha_action: 1.5,
-            ..Default::default()
-        },
-        "alpha_action",
-    );
-    bad(
-        MdhPomcpowConfig {
-            bag_size: 0,
-            ..Default::default()
-        },
-        "bag_size",
-    );
+    let own = |bag_size, min_ess| MdhPomcpowConfig {
+        bag_size,
+        min_ess,
+        ..Default::default()
+    };
+    bad(own(0, 0.0), "bag_size");
+    bad(own(1025, 0.0), "bag_size");
+    bad(own(8, f64::NAN), "min_ess");
+    bad(own(8, -1.0), "min_ess");
+    bad(own(8, 9.0), "min_ess");
+    assert!(own(8, 8.0).validate().is_ok());
     let r = reward(HypothesisRewardKind::NegativeEntropy, 1.0, 10);
     assert!(
         MdhPomcpow::new(
@@ -508,10 +499,6 @@ fn invalid_input_is_reported() {
         .plan(&Exact::new(&[0.0, 0.0, 0.0], 0), &mut rng_from_seed(1))
         .unwrap_err();
     assert!(matches!(&e, Error::InvalidParameter { field, .. } if field == "belief"));
-    let mut w = HypothesisWeights::new(2);
-    assert!(w.insert(2, 0.0).is_err());
-    assert!(w.insert(0, f64::NAN).is_err());
-    assert!(!w.probs_into(&mut Vec::new()));
 }
 
 /// The exact filter of the toy: the state (the step count) is known, so `b_H` is updated with
