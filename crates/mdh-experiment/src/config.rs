@@ -852,12 +852,12 @@ fn check_planner(p: &PlannerConfig, actions: usize) -> Result<(), ConfigError> {
     }
 }
 
-/// A planner library error under `planner` (the library names its time budget `max_time`;
-/// configs give it in seconds as `max_time_s`).
+/// A planner library error under `planner` (the library names its time budgets `max_time` and
+/// `max_cpu`; configs give them in seconds as `max_time_s` and `max_cpu_s`).
 fn planner_error(e: mdh_core::Error) -> ConfigError {
     match ConfigError::from_core("planner", e) {
-        err if err.field == "planner.max_time" => ConfigError {
-            field: "planner.max_time_s".into(),
+        err if err.field == "planner.max_time" || err.field == "planner.max_cpu" => ConfigError {
+            field: format!("{}_s", err.field),
             ..err
         },
         err => err,

@@ -77,10 +77,10 @@ pub struct MdhPomcpowConfig {
     #[cfg_attr(feature = "serde", serde(flatten))]
     pub search: PomcpowConfig,
     /// `M`: particles per hypothesis in each action node's bag, from which its children's `b_H`
-    /// and clouds come. Default 16.
+    /// and clouds come. Default 32.
     pub bag_size: usize,
     /// Effective particles per hypothesis in play that a node's cloud needs for the node to count
-    /// as decided (`0` turns the gate off; at most `bag_size`). Default 4.
+    /// as decided (`0` turns the gate off; at most `bag_size`). Default 1.5.
     pub min_ess: f64,
 }
 
@@ -88,8 +88,8 @@ impl Default for MdhPomcpowConfig {
     fn default() -> Self {
         Self {
             search: PomcpowConfig::default(),
-            bag_size: 16,
-            min_ess: 4.0,
+            bag_size: 32,
+            min_ess: 1.5,
         }
     }
 }
@@ -217,12 +217,14 @@ impl<P: Pomdp> MdhActionGenerator<P> for SampleParticleAction {
 }
 
 /// One bag particle of an action node: a state of the parent node's cloud, its successor under
-/// the action and the base reward of the step.
+/// the action, the base reward of the step and its prior weight (`ln`, normalised within its
+/// hypothesis).
 #[derive(Debug, Clone)]
 struct BagParticle<S> {
     state: S,
     next: S,
     reward: f64,
+    log_w: f64,
 }
 
 /// What a test or a diagnostic sees of one observation node after a search.
@@ -916,8 +918,11 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         }
     }
 
-    /// Draws action node `anode`'s bag at its first simulation: `M` particles per hypothesis from
-    /// its parent node's clouds (the root: the real belief), each stepped by its model.
+    /// Draws action node `anode`'s bag at its first simulation: `M` particles per hypothesis
+    /// from its parent node's clouds, each stepped by its model. At the root they are `M`
+    /// independent draws from the real `b_x[h]`; below, the parent's cloud of `h` itself with its
+    /// weights while its effective size is at least `M / 2`, else a systematic resample of it
+    /// (equal weights), as a particle filter does.
     fn ensure_bag<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &mut self,
         root: &B,
@@ -929,16 +934,47 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             return Ok(());
         }
         let parent = self.a_parent[ai] as usize;
+        let m = self.config.bag_size;
+        let equal = -(m as f64).ln();
         self.a_bag[ai] = self.bag.len() as u32;
         for k in 0..self.models.len() {
-            for _ in 0..self.config.bag_size {
-                let (state, _) = self.draw_from_cloud(root, parent, k, rng);
-                let (m, a) = (&self.models[k], &self.tree.a_action[ai]);
-                let (next, reward) = if m.is_terminal(&state) {
+            let (cloud, parent_bag) = if parent == 0 {
+                (None, 0)
+            } else {
+                let base = (parent - 1) * self.nm() + k * m;
+                (
+                    Some(base..base + m),
+                    self.a_bag[self.h_parent[parent] as usize] as usize + k * m,
+                )
+            };
+            let carry = cloud
+                .as_ref()
+                .is_some_and(|c| ess_of(&self.h_cum[c.clone()]) >= 0.5 * m as f64);
+            let u0 = rng.random::<f64>();
+            for j in 0..m {
+                let (state, log_w) = match &cloud {
+                    None => (root.sample_state(k, &self.models[k], rng), equal),
+                    Some(c) => {
+                        let cum = &self.h_cum[c.clone()];
+                        let total = cum[m - 1];
+                        let (i, log_w) = if carry {
+                            let prev = if j == 0 { 0.0 } else { cum[j - 1] };
+                            (j, ((cum[j] - prev) / total).ln())
+                        } else if total > 0.0 {
+                            let t = (u0 + j as f64) / m as f64 * total;
+                            (cum.partition_point(|&x| x <= t).min(m - 1), equal)
+                        } else {
+                            (j, equal)
+                        };
+                        (self.bag[parent_bag + i].next.clone(), log_w)
+                    }
+                };
+                let (model, a) = (&self.models[k], &self.tree.a_action[ai]);
+                let (next, reward) = if model.is_terminal(&state) {
                     (state.clone(), 0.0)
                 } else {
-                    let next = m.transition(&state, a, rng);
-                    let r = m.reward(&state, a, &next);
+                    let next = model.transition(&state, a, rng);
+                    let r = model.reward(&state, a, &next);
                     (next, r)
                 };
                 check_reward(reward)?;
@@ -946,6 +982,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                     state,
                     next,
                     reward,
+                    log_w,
                 });
             }
         }
@@ -981,8 +1018,9 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                         "observation_log_likelihood returned {ll} (hypothesis {k})"
                     )));
                 }
-                max = max.max(ll);
-                sc.cum.push(ll);
+                let x = ll + p.log_w;
+                max = max.max(x);
+                sc.cum.push(x);
             }
             // Log-likelihoods to cumulative weights relative to the hypothesis' largest.
             let mut acc = 0.0;
@@ -995,9 +1033,9 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                 *x = acc;
             }
             sc.max_ll.push(max);
-            // ln L_k = max + ln(mean of the relative weights).
+            // ln L_k = ln sum_i w_i p_k(o | particle i) (prior weights normalised).
             sc.log_b.push(if max.is_finite() {
-                max + (acc / m as f64).ln()
+                max + acc.ln()
             } else {
                 f64::NEG_INFINITY
             });

@@ -139,23 +139,24 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
 }
 
-/// `ln` of the mean of `exp(x)` (`-inf` when every entry is).
-fn log_mean_exp(xs: &[f64]) -> f64 {
+/// `ln sum exp(x)` (`-inf` when every entry is).
+fn log_sum_exp(xs: &[f64]) -> f64 {
     let max = xs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     if max == f64::NEG_INFINITY {
         return max;
     }
-    max + (xs.iter().map(|x| (x - max).exp()).sum::<f64>() / xs.len() as f64).ln()
+    max + xs.iter().map(|x| (x - max).exp()).sum::<f64>().ln()
 }
 
-/// A child's `b_H` from its parent's and its bag's log-likelihoods, from scratch: `b_H(h)`
-/// proportional to `b_parent(h) * mean_i p_h(o | particle i)`; `None` when nothing explains `o`.
+/// A child's `b_H` from its parent's and its cloud's log weights (normalised prior weight times
+/// likelihood), from scratch: `b_H(h)` proportional to `b_parent(h) * sum_i w_i p_h(o | particle
+/// i)`; `None` when nothing explains `o`.
 fn posterior(parent: &[f64], particles: &[(usize, f64)]) -> Option<Vec<f64>> {
     let n = parent.len();
     let post: Vec<f64> = (0..n)
         .map(|h| {
             let lls: Vec<f64> = particles.iter().filter(|p| p.0 == h).map(|p| p.1).collect();
-            parent[h] * log_mean_exp(&lls).exp()
+            parent[h] * log_sum_exp(&lls).exp()
         })
         .collect();
     let total: f64 = post.iter().sum();
@@ -572,4 +573,93 @@ fn plans_from_the_mdh_bmdp_joint_belief() {
     let root = p.inner().observation_node(0).unwrap();
     assert_eq!(root.t, 1);
     assert!((root.hypothesis_probs[1] - b1.hypothesis_probs()[1]).abs() < 1e-12);
+}
+
+/// Known states (only the hypothesis is uncertain): every node's `b_H` is the exact Bayes
+/// posterior along its `(a, o)` path to 1e-12, a `WAIT` child (its observation carries no
+/// information) has its parent's `b_H` and all of an action's `WAIT` observations share one
+/// node, and a node is decided exactly when the exact posterior is (the gate holds: every
+/// cloud has `M` equal-weight copies of the known state).
+#[test]
+fn known_states_give_the_exact_posterior_in_every_node() {
+    let n = 3;
+    let ms = models(n, 50);
+    let (mut decided, mut waits, mut deep) = (0, 0, 0);
+    for (seed, kind) in (0..4).flat_map(|s| {
+        [
+            (s, HypothesisRewardKind::NegativeEntropy),
+            (s, HypothesisRewardKind::ResolutionTime),
+        ]
+    }) {
+        let cfg = MdhPomcpowConfig {
+            min_ess: 4.0,
+            ..config(1500, 2.0, 0.3, 8)
+        };
+        let mut p = MdhPomcpow::new(
+            ms.clone(),
+            cfg,
+            reward(kind, 10.0, 30),
+            FoRollout(RandomPolicy),
+        )
+        .unwrap();
+        let root = Exact::new(&[0.5, 0.3, 0.2], 0);
+        p.plan(&root, &mut rng_from_seed(seed)).unwrap();
+        let rule = *p.hypothesis_reward().rule();
+        let mut exact = vec![vec![0.5, 0.3, 0.2]];
+        let mut level = vec![0u32];
+        for i in 1..p.observation_node_count() {
+            let node = p.observation_node(i).unwrap();
+            let (parent, a) = node.parent.unwrap();
+            let act = *p.action_of(a).unwrap();
+            let o = p.observation_of(i).unwrap();
+            let s = level[parent];
+            let mut post: Vec<f64> = (0..n)
+                .map(|h| {
+                    exact[parent][h]
+                        * ms[h]
+                            .observation_log_likelihood(&s, &act, &(s + 1), o)
+                            .exp()
+                })
+                .collect();
+            let z: f64 = post.iter().sum();
+            post.iter_mut().for_each(|b| *b /= z);
+            for (x, y) in post.iter().zip(&node.hypothesis_probs) {
+                assert!(
+                    (x - y).abs() <= 1e-12,
+                    "node {i}: {post:?} vs {:?}",
+                    node.hypothesis_probs
+                );
+            }
+            if act == WAIT {
+                waits += 1;
+                let up = p.observation_node(parent).unwrap().hypothesis_probs;
+                for (x, y) in up.iter().zip(&node.hypothesis_probs) {
+                    assert!(
+                        (x - y).abs() <= 1e-12,
+                        "node {i}: {up:?} vs {:?}",
+                        node.hypothesis_probs
+                    );
+                }
+                let siblings = (1..p.observation_node_count())
+                    .filter(|j| p.observation_node(*j).unwrap().parent == node.parent)
+                    .count();
+                assert_eq!(siblings, 1, "WAIT observations share one node");
+            }
+            assert!(
+                node.ess.iter().all(|e| (e - 8.0).abs() < 1e-9),
+                "{:?}",
+                node.ess
+            );
+            let exact_decided = rule.test(&post, node.t).is_some();
+            assert_eq!(node.decided, exact_decided, "node {i}: {post:?}");
+            decided += usize::from(node.decided);
+            deep += usize::from(s >= 2);
+            exact.push(post);
+            level.push(s + 1);
+        }
+    }
+    assert!(
+        decided > 50 && waits > 50 && deep > 50,
+        "{decided} {waits} {deep}"
+    );
 }
