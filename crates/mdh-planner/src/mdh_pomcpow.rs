@@ -77,7 +77,7 @@ pub struct MdhPomcpowConfig {
     #[cfg_attr(feature = "serde", serde(flatten))]
     pub search: PomcpowConfig,
     /// `M`: particles per hypothesis in each action node's bag, from which its children's `b_H`
-    /// and clouds come. Default 32.
+    /// and clouds come. Default 64 (docs/experiments/planners.md has the trade-off).
     pub bag_size: usize,
     /// Effective particles per hypothesis in play that a node's cloud needs for the node to count
     /// as decided (`0` turns the gate off; at most `bag_size`). Default 1.5.
@@ -88,7 +88,7 @@ impl Default for MdhPomcpowConfig {
     fn default() -> Self {
         Self {
             search: PomcpowConfig::default(),
-            bag_size: 32,
+            bag_size: 64,
             min_ess: 1.5,
         }
     }
@@ -217,14 +217,15 @@ impl<P: Pomdp> MdhActionGenerator<P> for SampleParticleAction {
 }
 
 /// One bag particle of an action node: a state of the parent node's cloud, its successor under
-/// the action, the base reward of the step and its prior weight (`ln`, normalised within its
-/// hypothesis).
+/// the action, the base reward of the step, its prior weight (`ln`, normalised within its
+/// hypothesis) and the index of the cloud particle it descends from (`NONE` at the root).
 #[derive(Debug, Clone)]
 struct BagParticle<S> {
     state: S,
     next: S,
     reward: f64,
     log_w: f64,
+    ancestor: u32,
 }
 
 /// What a test or a diagnostic sees of one observation node after a search.
@@ -248,6 +249,10 @@ pub struct ObservationNodeInfo {
     /// Whether the node counts as decided (the rule passed and the gate held; the real decision
     /// at the root).
     pub decided: bool,
+    /// Whether the minimum-information gate held: some particle explained the observation, the
+    /// leave-one-out left particles, and every hypothesis in play had `min_ess` (true at the
+    /// root).
+    pub gate: bool,
     /// `(hypothesis, ln p_h(o | x, a, x'))` of each particle of the parent action's bag, by
     /// hypothesis (none at the root).
     pub particles: Vec<(usize, f64)>,
@@ -280,9 +285,17 @@ struct Scored {
     hash: u64,
 }
 
-/// How the simulation continues below an observation node: `(node, hypothesis, state, base
-/// reward of the step into it)`.
-type Continue<S> = (u32, usize, S, f64);
+/// A simulation's particle at an observation node: `(node, hypothesis, state, base reward of
+/// the step into it, its index in the node's cloud of that hypothesis (`NONE` at the root))`.
+type Continue<S> = (u32, usize, S, f64, u32);
+
+/// What a widening step did.
+enum Widened {
+    /// A new node: the base and hypothesis-reward parts of the return (step and leaf value).
+    Leaf(f64, f64),
+    /// The observation repeated that of this existing child.
+    Repeat(u32),
+}
 
 /// POMCPOW over the MDH-BMDP (see the module documentation), for hypothesis models `P`, leaf
 /// estimate `V` (from a particle's state, with its hypothesis' model) and action proposals `G`.
@@ -307,6 +320,7 @@ pub struct MdhPomcpow<P: ObservationModel, V, G = SampleParticleAction> {
     /// Largest log-likelihood per hypothesis, `n` per non-root node.
     h_max_ll: Vec<f64>,
     h_hash: Vec<u64>,
+    h_gate: Vec<bool>,
     h_parent: Vec<u32>,
     h_level: Vec<u32>,
     h_reward: Vec<f64>,
@@ -320,6 +334,10 @@ pub struct MdhPomcpow<P: ObservationModel, V, G = SampleParticleAction> {
     a_bag: Vec<u32>,
     /// Observations generated under the action (the sum of its children's counts).
     a_generated: Vec<u64>,
+    /// Per hypothesis, the share of the action's bag that is distinct: 1 for independent draws
+    /// (the root) and for a cloud carried with its weights, the parent's effective share after a
+    /// resample (copies of one particle count once). The gate scales the clouds' ESS by it.
+    a_distinct: Vec<f64>,
     bag: Vec<BagParticle<P::State>>,
     n_h: usize,
     depth_reached: usize,
@@ -380,6 +398,7 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
             h_cum: Vec::new(),
             h_max_ll: Vec::new(),
             h_hash: Vec::new(),
+            h_gate: Vec::new(),
             h_parent: Vec::new(),
             h_level: Vec::new(),
             h_reward: Vec::new(),
@@ -391,6 +410,7 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
             a_reward: Vec::new(),
             a_bag: Vec::new(),
             a_generated: Vec::new(),
+            a_distinct: Vec::new(),
             bag: Vec::new(),
             n_h: 0,
             depth_reached: 0,
@@ -436,6 +456,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             h_cum: self.h_cum,
             h_max_ll: self.h_max_ll,
             h_hash: self.h_hash,
+            h_gate: self.h_gate,
             h_parent: self.h_parent,
             h_level: self.h_level,
             h_reward: self.h_reward,
@@ -447,6 +468,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             a_reward: self.a_reward,
             a_bag: self.a_bag,
             a_generated: self.a_generated,
+            a_distinct: self.a_distinct,
             bag: self.bag,
             n_h: 0,
             depth_reached: 0,
@@ -603,7 +625,8 @@ impl<P: ObservationModel, V, G> MdhPomcpow<P, V, G> {
             let cum = &self.h_cum[(id - 1) * self.nm()..id * self.nm()];
             for h in 0..n {
                 let seg = &cum[h * m..(h + 1) * m];
-                ess.push(ess_of(seg));
+                let a = self.h_parent[id] as usize;
+                ess.push(ess_of(seg) * self.a_distinct[a * n + h]);
                 let mut prev = 0.0;
                 for &c in seg {
                     particles.push((h, (c - prev).ln() + self.h_max_ll[(id - 1) * n + h]));
@@ -620,6 +643,7 @@ impl<P: ObservationModel, V, G> MdhPomcpow<P, V, G> {
             ess,
             reward: self.h_reward[id],
             decided: self.h_decision[id].is_some(),
+            gate: self.h_gate[id],
             particles,
         })
     }
@@ -661,7 +685,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         let queries = match run_queries(budget, || {
             let (h, s) = self.sample_root(b, rng);
             if !self.models[h].is_terminal(&s) {
-                self.simulate(b, (0, h, s, 0.0), depth, root_decision, rng)?;
+                self.simulate(b, (0, h, s, 0.0, NONE), depth, root_decision, rng)?;
             }
             Ok(())
         }) {
@@ -687,6 +711,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_cum.clear();
         self.h_max_ll.clear();
         self.h_hash.clear();
+        self.h_gate.clear();
         self.h_parent.clear();
         self.h_level.clear();
         self.h_reward.clear();
@@ -698,6 +723,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.a_reward.clear();
         self.a_bag.clear();
         self.a_generated.clear();
+        self.a_distinct.clear();
         self.bag.clear();
         self.n_h = 0;
         self.depth_reached = 0;
@@ -711,6 +737,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_log_b.reserve(h * per_node);
         self.h_max_ll.reserve(h * per_node);
         self.h_hash.reserve(h);
+        self.h_gate.reserve(h);
         self.h_parent.reserve(h);
         self.h_level.reserve(h);
         self.h_reward.reserve(h);
@@ -781,6 +808,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             self.h_log_b.push(p.ln());
         }
         self.h_hash.push(0);
+        self.h_gate.push(true);
         self.h_parent.push(NONE);
         self.h_level.push(0);
         self.h_reward.push(0.0);
@@ -806,6 +834,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_cum.extend_from_slice(&self.scored.cum);
         self.h_max_ll.extend_from_slice(&self.scored.max_ll);
         self.h_hash.push(self.scored.hash);
+        self.h_gate.push(self.scored.gate);
         self.h_parent.push(anode);
         self.h_level.push(level as u32);
         self.h_reward.push(rho);
@@ -825,44 +854,42 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.a_reward.push(0.0);
         self.a_bag.push(NONE);
         self.a_generated.push(0);
+        self.a_distinct
+            .extend(std::iter::repeat_n(1.0, self.models.len()));
     }
 
-    /// Draws a particle of hypothesis `k` from node `node`'s cloud (the root: from the real
-    /// belief): `(state, base reward of the step into the node)`.
+    /// Draws a particle of hypothesis `k` from node `node`'s cloud by weight (the root: from
+    /// the real belief): `(state, base reward of the step into the node, cloud index)`.
     fn draw_from_cloud<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &self,
         root: &B,
         node: usize,
         k: usize,
         rng: &mut R,
-    ) -> (P::State, f64) {
+    ) -> (P::State, f64, u32) {
         if node == 0 {
-            return (root.sample_state(k, &self.models[k], rng), 0.0);
+            return (root.sample_state(k, &self.models[k], rng), 0.0, NONE);
         }
         let m = self.config.bag_size;
         let base = (node - 1) * self.nm() + k * m;
         let i = draw_cum(&self.h_cum[base..base + m], rng);
         let bag = self.a_bag[self.h_parent[node] as usize] as usize;
         let p = &self.bag[bag + k * m + i];
-        (p.next.clone(), p.reward)
+        (p.next.clone(), p.reward, i as u32)
     }
 
-    /// Draws a particle `(h, state, reward)` of node `node`: `h ~ b_H(node)`, the state from
-    /// its cloud of `h` (the root: from the real belief).
+    /// Draws a simulation particle at node `node`: `h ~ b_H(node)`, the state from its cloud
+    /// of `h`.
     fn draw_particle<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &self,
         root: &B,
-        node: usize,
+        node: u32,
         rng: &mut R,
-    ) -> (usize, P::State, f64) {
-        let n = self.models.len();
-        let k = if node == 0 {
-            self.sample_root_hypothesis(rng)
-        } else {
-            draw_hypothesis(&self.h_log_b[node * n..(node + 1) * n], rng)
-        };
-        let (s, r) = self.draw_from_cloud(root, node, k, rng);
-        (k, s, r)
+    ) -> Continue<P::State> {
+        let (n, c) = (self.models.len(), node as usize);
+        let k = draw_hypothesis(&self.h_log_b[c * n..(c + 1) * n], rng);
+        let (s, r, i) = self.draw_from_cloud(root, c, k, rng);
+        (node, k, s, r, i)
     }
 
     /// `h ~ b_H` of the real belief.
@@ -922,7 +949,8 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
     /// from its parent node's clouds, each stepped by its model. At the root they are `M`
     /// independent draws from the real `b_x[h]`; below, the parent's cloud of `h` itself with its
     /// weights while its effective size is at least `M / 2`, else a systematic resample of it
-    /// (equal weights), as a particle filter does.
+    /// (equal weights), as a particle filter does. Each bag particle remembers the cloud
+    /// particle it descends from, for the leave-one-out of [`score`](Self::score).
     fn ensure_bag<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &mut self,
         root: &B,
@@ -934,26 +962,34 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             return Ok(());
         }
         let parent = self.a_parent[ai] as usize;
-        let m = self.config.bag_size;
+        let (n, m) = (self.models.len(), self.config.bag_size);
         let equal = -(m as f64).ln();
         self.a_bag[ai] = self.bag.len() as u32;
-        for k in 0..self.models.len() {
-            let (cloud, parent_bag) = if parent == 0 {
-                (None, 0)
+        for k in 0..n {
+            let (cloud, parent_bag, ess) = if parent == 0 {
+                (None, 0, m as f64)
             } else {
                 let base = (parent - 1) * self.nm() + k * m;
+                let up = self.h_parent[parent] as usize;
                 (
                     Some(base..base + m),
-                    self.a_bag[self.h_parent[parent] as usize] as usize + k * m,
+                    self.a_bag[up] as usize + k * m,
+                    ess_of(&self.h_cum[base..base + m]),
                 )
             };
-            let carry = cloud
-                .as_ref()
-                .is_some_and(|c| ess_of(&self.h_cum[c.clone()]) >= 0.5 * m as f64);
+            let carry = cloud.is_some() && ess >= 0.5 * m as f64;
+            if cloud.is_some() {
+                let up = self.h_parent[parent] as usize * n + k;
+                self.a_distinct[ai * n + k] = if carry {
+                    self.a_distinct[up]
+                } else {
+                    (ess * self.a_distinct[up] / m as f64).min(1.0)
+                };
+            }
             let u0 = rng.random::<f64>();
             for j in 0..m {
-                let (state, log_w) = match &cloud {
-                    None => (root.sample_state(k, &self.models[k], rng), equal),
+                let (state, log_w, ancestor) = match &cloud {
+                    None => (root.sample_state(k, &self.models[k], rng), equal, NONE),
                     Some(c) => {
                         let cum = &self.h_cum[c.clone()];
                         let total = cum[m - 1];
@@ -966,7 +1002,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                         } else {
                             (j, equal)
                         };
-                        (self.bag[parent_bag + i].next.clone(), log_w)
+                        (self.bag[parent_bag + i].next.clone(), log_w, i as u32)
                     }
                 };
                 let (model, a) = (&self.models[k], &self.tree.a_action[ai]);
@@ -983,16 +1019,25 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                     next,
                     reward,
                     log_w,
+                    ancestor,
                 });
             }
         }
         Ok(())
     }
 
-    /// Scores observation `o` against action node `anode`'s bag into `self.scored`: the child's
-    /// `ln b_H` (parent's `ln b_H` plus the per-hypothesis log mean likelihood, normalised; the
-    /// parent's when no particle explains `o`), its cloud weights and the gate.
-    fn score(&mut self, anode: u32, o: &P::Observation) -> Result<()> {
+    /// Scores observation `o`, generated by the descendant of cloud particle `generator`
+    /// (`(hypothesis, index)`; `NONE` when drawn from the real belief) against action node
+    /// `anode`'s bag into `self.scored`: the child's `ln b_H` (parent's `ln b_H` plus the
+    /// per-hypothesis log likelihood estimate, normalised; the parent's when no particle explains
+    /// `o`), its cloud weights, the gate and the repeat key.
+    ///
+    /// The bag particles that descend from the generating particle are left out of the
+    /// estimate and the cloud (leave-one-out): `o` was drawn from that particle, so it would
+    /// explain `o` far better than the belief does, an overconfidence that grows as
+    /// observations sharpen. The others were drawn independently of `o`, so each `L_k` is an
+    /// unbiased estimate of `p(o | k, path)`.
+    fn score(&mut self, anode: u32, o: &P::Observation, generator: (usize, u32)) -> Result<()> {
         let (n, m) = (self.models.len(), self.config.bag_size);
         let ai = anode as usize;
         let parent = self.a_parent[ai] as usize;
@@ -1001,12 +1046,25 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         sc.log_b.clear();
         sc.cum.clear();
         sc.max_ll.clear();
+        sc.gate = true;
         let a = &self.tree.a_action[ai];
+        // Repeat key: the log-likelihoods relative to the first finite one (equal observations,
+        // or any two the bag cannot tell apart, give the same key).
+        let mut key = 0xcbf2_9ce4_8422_2325_u64;
+        let mut reference = None;
         for k in 0..n {
             let prior_k = self.h_log_b[parent * n + k];
             let seg = sc.cum.len();
-            let mut max = f64::NEG_INFINITY;
-            for p in &self.bag[bag + k * m..bag + (k + 1) * m] {
+            let particles = &self.bag[bag + k * m..bag + (k + 1) * m];
+            let left_out = |p: &BagParticle<P::State>| {
+                generator.0 == k && generator.1 != NONE && p.ancestor == generator.1
+            };
+            // Leaving every particle out would leave nothing: keep them all, decide nothing.
+            let all_out = particles.iter().all(left_out);
+            let included = |p: &BagParticle<P::State>| all_out || !left_out(p);
+            sc.gate &= !all_out || prior_k == f64::NEG_INFINITY;
+            let (mut max, mut max_w) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+            for p in particles {
                 let ll = if prior_k == f64::NEG_INFINITY {
                     f64::NEG_INFINITY
                 } else {
@@ -1018,11 +1076,32 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                         "observation_log_likelihood returned {ll} (hypothesis {k})"
                     )));
                 }
-                let x = ll + p.log_w;
+                let rel = match reference {
+                    None if ll.is_finite() => {
+                        reference = Some(ll);
+                        0.0
+                    }
+                    Some(r) if ll.is_finite() => ll - r,
+                    _ => ll,
+                };
+                key = (key ^ rel.to_bits()).wrapping_mul(0x0100_0000_01b3);
+                let x = if included(p) {
+                    max_w = max_w.max(p.log_w);
+                    ll + p.log_w
+                } else {
+                    f64::NEG_INFINITY
+                };
                 max = max.max(x);
                 sc.cum.push(x);
             }
-            // Log-likelihoods to cumulative weights relative to the hypothesis' largest.
+            // ln of the included prior weight, in the same arithmetic as the weighted sum (so
+            // that an observation every particle explains equally gives ln L_k = 0 exactly).
+            let mut norm = 0.0;
+            for p in particles.iter().filter(|p| included(p)) {
+                norm += (p.log_w - max_w).exp();
+            }
+            let log_norm = max_w + norm.ln();
+            // Log weights to cumulative weights relative to the hypothesis' largest.
             let mut acc = 0.0;
             for x in &mut sc.cum[seg..] {
                 acc += if max.is_finite() {
@@ -1032,20 +1111,21 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                 };
                 *x = acc;
             }
-            sc.max_ll.push(max);
-            // ln L_k = ln sum_i w_i p_k(o | particle i) (prior weights normalised).
+            // Particle `i`'s normalised log weight is `ln(cum_i - cum_{i-1}) + max_ll`.
+            sc.max_ll.push(max - log_norm);
+            // ln L_k = ln (sum_i w_i p_k(o | particle i) / sum_i w_i) over the included.
             sc.log_b.push(if max.is_finite() {
-                max + acc.ln()
+                (max + acc.ln()) - log_norm
             } else {
                 f64::NEG_INFINITY
             });
         }
+        sc.hash = key;
         // ln b_H(c) = ln b_H(parent) + ln L_k - max_k ln L_k, normalised: an observation every
         // particle explains equally leaves the parent's ln b_H (to rounding in the normaliser).
         let max_l = sc.log_b.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        sc.gate = max_l.is_finite();
         let prior = &self.h_log_b[parent * n..(parent + 1) * n];
-        if sc.gate {
+        if max_l.is_finite() {
             for (l, p) in sc.log_b.iter_mut().zip(prior) {
                 *l = if *l == f64::NEG_INFINITY {
                     f64::NEG_INFINITY
@@ -1059,33 +1139,28 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             }
             let min_ess = self.config.min_ess;
             for k in 0..n {
-                if sc.log_b[k].exp() >= IN_PLAY && ess_of(&sc.cum[k * m..(k + 1) * m]) < min_ess {
+                let ess = ess_of(&sc.cum[k * m..(k + 1) * m]) * self.a_distinct[ai * n + k];
+                if sc.log_b[k].exp() >= IN_PLAY && ess < min_ess {
                     sc.gate = false;
                 }
             }
         } else {
             // No particle explains `o`: keep the parent's belief, decide nothing.
+            sc.gate = false;
             sc.log_b.clear();
             sc.log_b.extend_from_slice(prior);
         }
-        sc.hash = sc.log_b.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, l| {
-            (h ^ l.to_bits()).wrapping_mul(0x0100_0000_01b3)
-        });
         self.scored = sc;
         Ok(())
     }
 
-    /// The existing child of `anode` whose belief equals `self.scored` (a repeated observation).
+    /// The existing child of `anode` with the repeat key of `self.scored` (a repeated
+    /// observation: the same bag log-likelihoods up to one constant, hence the same belief).
     fn find_repeat(&self, anode: u32) -> Option<u32> {
-        let nm = self.nm();
-        let n = self.models.len();
         let mut c = self.tree.a_first_child[anode as usize];
         while c != NONE {
             let ci = c as usize;
-            if self.h_hash[ci] == self.scored.hash
-                && self.h_log_b[ci * n..(ci + 1) * n] == self.scored.log_b[..]
-                && self.h_cum[(ci - 1) * nm..ci * nm] == self.scored.cum[..]
-            {
+            if self.h_hash[ci] == self.scored.hash {
                 return Some(c);
             }
             c = self.tree.s_next_sibling[ci];
@@ -1131,19 +1206,20 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         }
     }
 
-    /// The widening step from particle `(k, s)` under `anode`: a fresh step and observation;
-    /// a repeated observation continues in its existing child with the simulated particle, a
-    /// new one makes a node and ends the query with the leaf value. Returns the base and
-    /// hypothesis-reward parts of the return, or where to continue.
+    /// The widening step from the simulation's particle `at` under `anode`: a fresh step and
+    /// observation; a new observation makes a node and ends the query with the leaf value
+    /// ([`Widened::Leaf`]), a repeated one continues in its existing child
+    /// ([`Widened::Repeat`]).
     fn widen<R: Rng + ?Sized>(
         &mut self,
         anode: u32,
-        k: usize,
-        s: &P::State,
+        at: &Continue<P::State>,
         d: usize,
         before: Option<Decision>,
         rng: &mut R,
-    ) -> Result<std::result::Result<(f64, f64), Continue<P::State>>> {
+    ) -> Result<Widened> {
+        let (_, k, s, _, i) = at;
+        let (k, i) = (*k, *i);
         let ai = anode as usize;
         let level = self.h_level[self.a_parent[ai] as usize] as usize;
         let (sp, o, r) = {
@@ -1154,11 +1230,11 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             (sp, o, r)
         };
         check_reward(r)?;
-        self.score(anode, &o)?;
+        self.score(anode, &o, (k, i))?;
         self.a_generated[ai] += 1;
         if let Some(c) = self.find_repeat(anode) {
             self.h_count[c as usize] += 1;
-            return Ok(Err((c, k, sp, r)));
+            return Ok(Widened::Repeat(c));
         }
         let v = if d <= 1 || self.models[k].is_terminal(&sp) {
             0.0
@@ -1170,7 +1246,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         let c = self.push_child(anode, o, level + 1, rho, own);
         self.h_backups[c as usize] = 1;
         self.depth_reached = self.depth_reached.max(level + 1);
-        Ok(Ok((r + self.gamma * v, rho)))
+        Ok(Widened::Leaf(r + self.gamma * v, rho))
     }
 
     /// Adds one return `(base, rho)` to action node `anode` under node `h`.
@@ -1194,13 +1270,13 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         before: Option<Decision>,
         rng: &mut R,
     ) -> Result<(f64, f64)> {
-        let (h, k, s, _) = at;
+        let (h, k) = (at.0, at.1);
         let level = self.h_level[h as usize] as usize;
         self.depth_reached = self.depth_reached.max(level);
-        if d == 0 || self.models[k].is_terminal(&s) {
+        if d == 0 || self.models[k].is_terminal(&at.2) {
             return Ok((0.0, 0.0));
         }
-        self.expand_actions(h, k, &s, level, rng);
+        self.expand_actions(h, k, &at.2, level, rng);
         let c = self.config.search.criterion.c;
         let anode = self.tree.select_ucb(h, c, false, "v", rng)?;
         self.ensure_bag(root, anode, rng)?;
@@ -1214,19 +1290,18 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                 cfg.k_observation,
                 cfg.alpha_observation,
             );
-        let next = if widen {
-            match self.widen(anode, k, &s, d, before, rng)? {
-                Ok((base, rho)) => {
+        let c = if widen {
+            match self.widen(anode, &at, d, before, rng)? {
+                Widened::Leaf(base, rho) => {
                     self.backup(h, anode, base, rho);
                     return Ok((base, rho));
                 }
-                Err(next) => next,
+                Widened::Repeat(c) => c,
             }
         } else {
-            let c = self.pick_child(anode, rng);
-            let (k2, s2, r2) = self.draw_particle(root, c as usize, rng);
-            (c, k2, s2, r2)
+            self.pick_child(anode, rng)
         };
+        let next = self.draw_particle(root, c, rng);
         let (c, r) = (next.0 as usize, next.3);
         let below = before.or(self.h_decision[c]);
         let (gb, gr) = self.simulate(root, next, d - 1, below, rng)?;

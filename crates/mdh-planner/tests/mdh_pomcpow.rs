@@ -202,9 +202,36 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
                 node.hypothesis_probs
             );
         }
-        // The gate: some particle explains `o`, and every hypothesis in play has min_ess.
-        let gate = explained.is_some()
-            && (0..n).all(|h| b[h] < IN_PLAY || ess(&node.particles, h) >= min_ess);
+        // The gate: some particle explains `o`, and every hypothesis in play has min_ess
+        // effective particles (the node's ESS: its cloud's, from scratch, less the copies a
+        // resample made).
+        for h in 0..n {
+            assert!(
+                node.ess[h] <= ess(&node.particles, h) * (1.0 + 1e-12),
+                "node {i}: {:?}",
+                node.ess
+            );
+        }
+        if node.gate {
+            assert!(explained.is_some());
+            assert!(
+                (0..n).all(|h| b[h] < IN_PLAY || node.ess[h] >= min_ess),
+                "node {i}"
+            );
+        } else {
+            assert!(
+                explained.is_none()
+                    || (0..n).any(|h| b[h] >= IN_PLAY && node.ess[h] < min_ess)
+                    || node
+                        .particles
+                        .iter()
+                        .filter(|x| x.1 == f64::NEG_INFINITY)
+                        .count()
+                        == 0,
+                "node {i}: gate closed without a reason"
+            );
+        }
+        let gate = node.gate;
         own.push(if gate { rule.test(&b, node.t) } else { None });
         probs.push(b);
     }
@@ -300,7 +327,7 @@ fn resolution_reward_is_paid_at_most_once_along_any_path() {
     for seed in 0..6 {
         let mut p = MdhPomcpow::new(
             models(n, 50),
-            config(1500, 2.0, 0.3, 1),
+            config(1500, 2.0, 0.3, 4),
             reward(HypothesisRewardKind::ResolutionTime, 10.0, 30),
             FoRollout(RandomPolicy),
         )
@@ -645,8 +672,11 @@ fn known_states_give_the_exact_posterior_in_every_node() {
                     .count();
                 assert_eq!(siblings, 1, "WAIT observations share one node");
             }
+            // M copies of the known state, less one per level for the hypothesis whose particle
+            // generated `o` (left out of the estimate and the cloud, whose weights the next bag
+            // carries).
             assert!(
-                node.ess.iter().all(|e| (e - 8.0).abs() < 1e-9),
+                node.ess.iter().all(|e| *e >= 8.0 - f64::from(s + 1) - 1e-9),
                 "{:?}",
                 node.ess
             );

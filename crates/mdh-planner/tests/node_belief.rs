@@ -221,6 +221,9 @@ fn calibration_errors_shrink_as_the_bag_grows() {
         .iter()
         .map(|m| calibration(*m, min_ess.min(*m as f64), 0..4))
         .collect();
+    for (m, c) in [2, 8, 32, 128].iter().zip(&cs) {
+        println!("bag_size {m}: {c:?}");
+    }
     for w in cs.windows(2) {
         assert!(w[1].entropy_mae < w[0].entropy_mae, "{cs:?}");
         assert!(

@@ -13,7 +13,7 @@ use mdh_core::{
     DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, JointBelief, Planner, Pomdp,
     StateRollout, Updater, rng_from_seed,
 };
-use mdh_planner::{Dpw, DpwConfig, FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig};
+use mdh_planner::{Dpw, DpwConfig, FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig, PomcpowConfig};
 use std::hint::black_box;
 use std::time::Duration;
 use vdptrack::{PAPER_OOI_MUS, VdpTrack, VdpTrackParams};
@@ -56,12 +56,15 @@ fn beliefs(mdp: &MmPf<VdpTrack>, steps: usize) -> Vec<(String, Belief)> {
 
 fn pomcpow_config(k_observation: f64, alpha_observation: f64, bag_size: usize) -> MdhPomcpowConfig {
     MdhPomcpowConfig {
-        tree_queries: QUERIES,
-        max_depth: 20,
-        criterion: MaxUcb { c: 20.0 },
-        enable_action_pw: false,
-        k_observation,
-        alpha_observation,
+        search: PomcpowConfig {
+            tree_queries: QUERIES,
+            max_depth: 20,
+            criterion: MaxUcb { c: 20.0 },
+            enable_action_pw: false,
+            k_observation,
+            alpha_observation,
+            ..PomcpowConfig::default()
+        },
         bag_size,
         ..MdhPomcpowConfig::default()
     }
@@ -72,7 +75,7 @@ fn bench_pomcpow(
     mdp: &MmPf<VdpTrack>,
     bs: &[(String, Belief)],
 ) {
-    for (k, alpha, bag) in [(10.0, 0.5, 1), (2.0, 0.1, 1), (2.0, 0.1, 8)] {
+    for (k, alpha, bag) in [(10.0, 0.5, 8), (2.0, 0.1, 8), (2.0, 0.1, 32)] {
         let mut planner = MdhPomcpow::from_bmdp(
             mdp,
             pomcpow_config(k, alpha, bag),

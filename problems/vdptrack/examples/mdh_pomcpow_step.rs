@@ -14,7 +14,7 @@ use mdh_core::{
     DecisionRule, FixedPolicy, HypothesisReward, HypothesisRewardKind, PlanInfo, Planner, Pomdp,
     StateRollout, Updater, rng_from_seed,
 };
-use mdh_planner::{Dpw, FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig};
+use mdh_planner::{Dpw, FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig, PomcpowConfig};
 use vdptrack::{PAPER_OOI_MUS, VdpTrack, VdpTrackParams};
 
 fn report(label: &str, infos: &[(usize, PlanInfo<usize>)]) {
@@ -39,28 +39,23 @@ fn report(label: &str, infos: &[(usize, PlanInfo<usize>)]) {
     );
 }
 
-/// Over the last tree's observation nodes with at least 2 particles: how many there are, the
-/// fraction whose own `b_H` is decided, the mean effective sample size of their particle weights,
-/// and the mean particle count.
+/// Over the last tree's observation nodes: how many there are, the fraction that counts as
+/// decided, the mean effective sample size per hypothesis of their clouds, and the mean
+/// visits.
 fn node_beliefs<V, G>(p: &MdhPomcpow<VdpTrack, V, G>) {
-    let (mut nodes, mut decided, mut ess, mut count) = (0usize, 0usize, 0.0, 0usize);
+    let (mut nodes, mut decided, mut ess, mut count) = (0usize, 0usize, 0.0, 0u64);
     for i in 1..p.observation_node_count() {
         let Some(node) = p.observation_node(i) else {
             continue;
         };
-        if node.particles.len() < 2 {
-            continue;
-        }
-        let sum: f64 = node.particles.iter().map(|x| x.1).sum();
-        let sq: f64 = node.particles.iter().map(|x| x.1 * x.1).sum();
         nodes += 1;
         decided += usize::from(node.decided);
-        ess += sum * sum / sq;
-        count += node.particles.len();
+        ess += node.ess.iter().sum::<f64>() / node.ess.len() as f64;
+        count += node.backups;
     }
     let n = nodes.max(1) as f64;
     println!(
-        "    nodes with >= 2 particles: {nodes}, decided {:.0} %, mean ESS {:.2}, mean particles {:.1}",
+        "    nodes: {nodes}, decided {:.0} %, mean ESS per hypothesis {:.2}, mean backups {:.1}",
         100.0 * decided as f64 / n,
         ess / n,
         count as f64 / n
@@ -95,14 +90,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         b10.hypothesis_probs()
     );
     for (label, b) in [("t0", &b0), ("t10", &b10)] {
-        for (k, alpha, bag) in [(10.0, 0.5, 1), (2.0, 0.1, 1), (2.0, 0.1, 8), (4.0, 0.25, 4)] {
+        for (k, alpha, bag) in [
+            (10.0, 0.5, 8),
+            (2.0, 0.1, 8),
+            (2.0, 0.1, 32),
+            (4.0, 0.25, 16),
+        ] {
             let config = MdhPomcpowConfig {
-                tree_queries: 1000,
-                max_depth: 20,
-                criterion: MaxUcb { c: 20.0 },
-                enable_action_pw: false,
-                k_observation: k,
-                alpha_observation: alpha,
+                search: PomcpowConfig {
+                    tree_queries: 1000,
+                    max_depth: 20,
+                    criterion: MaxUcb { c: 20.0 },
+                    enable_action_pw: false,
+                    k_observation: k,
+                    alpha_observation: alpha,
+                    ..PomcpowConfig::default()
+                },
                 bag_size: bag,
                 ..MdhPomcpowConfig::default()
             };
