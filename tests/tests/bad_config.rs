@@ -49,6 +49,11 @@ fn every_bad_value_is_rejected_naming_its_field() {
     let toy = || toy_config("out", 2);
     let dpw = || toy_dpw_config("out", 2);
     let vdp = || vdptrack_tiny_config("out");
+    let pomcpow = || {
+        let mut c = toy_config("out", 2);
+        c["planner"] = json!({"type": "pomcpow", "tree_queries": 20, "bag_size": 8});
+        c
+    };
     let fixed = || {
         let mut c = toy_config("out", 2);
         c["planner"] = json!({"type": "fixed", "action": 1});
@@ -296,6 +301,42 @@ fn every_bad_value_is_rejected_naming_its_field() {
             "planner unknown field",
             Box::new(dpw),
             Set("/planner/treequeries", json!(5)),
+            "planner",
+        ),
+        (
+            "dpw max_cpu_s",
+            Box::new(dpw),
+            Set("/planner/max_cpu_s", json!(0.0)),
+            "planner.max_cpu_s",
+        ),
+        (
+            "pomcpow max_cpu_s",
+            Box::new(pomcpow),
+            Set("/planner/max_cpu_s", json!(0.0)),
+            "planner.max_cpu_s",
+        ),
+        (
+            "pomcpow bag_size",
+            Box::new(pomcpow),
+            Set("/planner/bag_size", json!(0)),
+            "planner.bag_size",
+        ),
+        (
+            "pomcpow min_ess above bag_size",
+            Box::new(pomcpow),
+            Set("/planner/min_ess", json!(9.0)),
+            "planner.min_ess",
+        ),
+        (
+            "pomcpow k_observation",
+            Box::new(pomcpow),
+            Set("/planner/k_observation", json!(-1.0)),
+            "planner.k_observation",
+        ),
+        (
+            "pomcpow unknown field",
+            Box::new(pomcpow),
+            Set("/planner/bag", json!(8)),
             "planner",
         ),
         ("runs zero", Box::new(toy), Set("/runs", json!(0)), "runs"),
