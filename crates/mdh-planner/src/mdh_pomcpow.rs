@@ -12,26 +12,32 @@
 //!
 //! **Node belief.** The hypothesis is discrete and small, so a node does not estimate `b_H` from
 //! whatever particles reached it; it carries it. When action node `a` under observation node `m`
-//! is first simulated, it draws a *bag*, fixed from then on: `M = bag_size` particles per
-//! hypothesis from `m`'s cloud of that hypothesis (at the root: from the real `b_x[h]`), each
-//! propagated by its hypothesis' model. A child `c` of `a` with observation `o` then has
+//! is first simulated, it draws a *bag*, fixed from then on: `M = bag_size` weighted particles
+//! per hypothesis from `m`'s cloud of that hypothesis (at the root: independent draws from the
+//! real `b_x[h]`; below, the cloud itself with its weights, or a systematic resample of it once
+//! its effective size falls below `M / 2`), each stepped by its hypothesis' model. A child `c` of
+//! `a` with observation `o` then has
 //!
-//! `b_H(c)(h) ∝ b_H(m)(h) * L_h`, `L_h = (1/M) sum_i p_h(o | x_i, a, x'_i)` over `h`'s bag,
+//! `b_H(c)(h) ∝ b_H(m)(h) * L_h`, `L_h = sum_i w_i p_h(o | x_i, a, x'_i) / sum_i w_i`
 //!
-//! an unbiased estimate of `p(o | h, m, a)` from particles drawn independently of `o` (the
-//! observation comes from the simulated particle, not from the bag), and its per-hypothesis
-//! clouds are the bag re-weighted by `o`. A hypothesis stays in every node's belief whatever the
-//! particles did, an observation that says nothing about the hypothesis (equal likelihood for
-//! every bag particle) leaves `b_H` as it was, and when no bag particle explains `o` the node
-//! keeps its parent's `b_H` (never the root's). With known states the estimate is the exact
-//! Bayes posterior. Nothing is re-scored later: a node's belief, reward and decision are fixed
-//! when it is created, so every `Q` is a plain mean of its returns.
+//! over `h`'s bag, and its per-hypothesis clouds are the bag re-weighted by `o`. The observation
+//! comes from the simulation's own particle, a member of `m`'s cloud; the bag particles that
+//! descend from it are left out of the sums (leave-one-out), so each `L_h` is an unbiased
+//! estimate of `p(o | h, path)` from particles drawn independently of `o`. (Without it, the
+//! generating particle explains `o` far better than the belief does, and a sharp sensor makes
+//! every node overconfident in the generating hypothesis.) A hypothesis stays in every node's
+//! belief whatever the particles did, an observation that every bag particle explains equally
+//! leaves `b_H` as it was, and when no bag particle explains `o` the node keeps its parent's `b_H`
+//! (never the root's). With known states the estimate is the exact Bayes posterior. Nothing is
+//! re-scored later: a node's belief, reward and decision are fixed when it is created, so every
+//! `Q` is a plain mean of its returns.
 //!
-//! **Repeated observations.** A widening step whose new node would have the same belief as an
-//! existing child of the action (the same `b_H` and the same cloud weights, as when observations
-//! compare equal: discrete outcomes, "no measurement") goes to that child instead, as POMCPOW.jl's
-//! `check_repeat_obs`; children are then picked in proportion to how often their observation was
-//! generated.
+//! **Repeated observations.** A widening step whose observation gives the bag the same
+//! log-likelihoods as an existing child's, up to one constant (as equal observations do:
+//! discrete outcomes, "no measurement"; the node's belief is then the same), goes to that child
+//! instead, as POMCPOW.jl's `check_repeat_obs`; children are then picked in proportion to how
+//! often their observation was generated. (The comparison is by a 64-bit hash of the relative
+//! log-likelihoods.)
 //!
 //! **Reward and the minimum-information gate.** Moving into node `m` (at real step
 //! `t0 + depth(m)`) is rewarded with the particle's base reward ([`Pomdp::reward`]) plus
@@ -39,13 +45,16 @@
 //! path: the root's real decision, else the first node on the path from the root that counts as
 //! decided. A node counts as decided only when its `b_H` passes the [`mdh_core::DecisionRule`]
 //! *and* every hypothesis in play (node probability at least [`IN_PLAY`]) has an effective sample
-//! size of at least `min_ess` in its cloud; otherwise it inherits its parent's decision state. So
+//! size of at least `min_ess` in its cloud (after a resample, copies of one particle count once:
+//! the ESS is scaled by the parent's effective share), and the leave-one-out left particles;
+//! otherwise it inherits its parent's decision state. So
 //! the resolution-time reward is paid once per path, only while `t <= tau`, and never on the word
 //! of one or two particles.
 //!
-//! **Cost.** A new node costs `n M` likelihood evaluations, an action's first simulation `n M`
-//! model steps; the query then continues from single particles. DPW over an MM-PF pays a full
-//! `n x particles` belief update per new node.
+//! **Cost.** A widening step costs `n M` likelihood evaluations, an action's first simulation
+//! `n M` model steps; elsewhere a query moves single particles. DPW over an MM-PF pays a full
+//! `n x particles` belief update per new node. `M` trades query rate for calibration
+//! (docs/experiments/planners.md).
 
 use crate::budget::{Budget, run_queries};
 use crate::tree::{Arena, best_by_q, check_action_space, check_reward, check_value, widens};
