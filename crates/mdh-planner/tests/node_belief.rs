@@ -3,6 +3,7 @@
 //! per hypothesis.
 #![allow(missing_docs)]
 
+use mdh_core::rand_distr::StandardNormal;
 use mdh_core::{
     Actions, ConstantValue, Decision, DecisionRule, HypothesisBelief, HypothesisReward,
     HypothesisRewardKind, ObservationModel, Pomdp, negative_entropy, rng_from_seed,
@@ -26,9 +27,7 @@ const EPS: f64 = 0.2;
 struct Drift(f64);
 
 fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
-    let u1: f64 = 1.0 - rng.random::<f64>();
-    let u2: f64 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    rng.sample(StandardNormal)
 }
 
 impl Pomdp for Drift {
@@ -205,6 +204,7 @@ fn calibration(bag_size: usize, min_ess: f64, seeds: std::ops::Range<u64>) -> Ca
 fn node_beliefs_are_calibrated_at_the_default_settings() {
     let d = MdhPomcpowConfig::default();
     let c = calibration(d.bag_size, d.min_ess, 0..6);
+    println!("bag_size {}, min_ess {}: {c:?}", d.bag_size, d.min_ess);
     assert!(c.nodes > 5000, "{c:?}");
     assert!(c.exact_decided > 0.2 && c.exact_decided < 0.8, "{c:?}");
     assert!(c.falsely_decided <= 0.05, "{c:?}");
