@@ -91,6 +91,12 @@ pub struct MdhPomcpowConfig {
     /// Effective particles per hypothesis in play that a node's cloud needs for the node to count
     /// as decided (`0` turns the gate off; at most `bag_size`). Default 1.5.
     pub min_ess: f64,
+    /// Merge repeated observations into one child (POMCPOW.jl's `check_repeat_obs`). Default
+    /// true. A merged branch goes on below the node while a new one ends at a leaf value, so
+    /// with a small budget and a large `criterion.c` the merged branch's mean return carries
+    /// more exploration cost; false gives every widening step its own node (each with the
+    /// parent's `b_H` when the observation is uninformative).
+    pub check_repeat_obs: bool,
 }
 
 impl Default for MdhPomcpowConfig {
@@ -99,6 +105,7 @@ impl Default for MdhPomcpowConfig {
             search: PomcpowConfig::default(),
             bag_size: 64,
             min_ess: 1.5,
+            check_repeat_obs: true,
         }
     }
 }
@@ -110,6 +117,7 @@ impl Default for MdhPomcpowConfig {
 struct OwnFields {
     bag_size: usize,
     min_ess: f64,
+    check_repeat_obs: bool,
 }
 
 #[cfg(feature = "serde")]
@@ -119,6 +127,7 @@ impl Default for OwnFields {
         Self {
             bag_size: d.bag_size,
             min_ess: d.min_ess,
+            check_repeat_obs: d.check_repeat_obs,
         }
     }
 }
@@ -147,6 +156,7 @@ impl<'de> serde::Deserialize<'de> for MdhPomcpowConfig {
             search: w.search,
             bag_size: w.own.bag_size,
             min_ess: w.own.min_ess,
+            check_repeat_obs: w.own.check_repeat_obs,
         })
     }
 }
@@ -169,6 +179,7 @@ const FIELDS: &[&str] = &[
     "init_n",
     "bag_size",
     "min_ess",
+    "check_repeat_obs",
 ];
 
 impl MdhPomcpowConfig {
@@ -1241,7 +1252,12 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         check_reward(r)?;
         self.score(anode, &o, (k, i))?;
         self.a_generated[ai] += 1;
-        if let Some(c) = self.find_repeat(anode) {
+        if let Some(c) = self
+            .config
+            .check_repeat_obs
+            .then(|| self.find_repeat(anode))
+            .flatten()
+        {
             self.h_count[c as usize] += 1;
             return Ok(Widened::Repeat(c));
         }

@@ -130,6 +130,7 @@ fn config(queries: u64, k_obs: f64, alpha_obs: f64, bag: usize) -> MdhPomcpowCon
         },
         bag_size: bag,
         min_ess: 0.0,
+        check_repeat_obs: true,
     }
 }
 

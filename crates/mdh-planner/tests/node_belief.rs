@@ -148,6 +148,7 @@ fn calibration(bag_size: usize, min_ess: f64, seeds: std::ops::Range<u64>) -> Ca
             },
             bag_size,
             min_ess,
+            ..Default::default()
         };
         let models = DRIFTS.iter().map(|d| Drift(*d)).collect();
         let mut p = MdhPomcpow::new(models, config, reward, ConstantValue(0.0)).unwrap();

@@ -40,6 +40,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
         bag_size: bag,
         min_ess,
+        ..MdhPomcpowConfig::default()
     };
     let mut rng = rng_from_seed(7);
     let b0 = bmdp.initial_belief(&mut rng)?;
