@@ -24,8 +24,8 @@
 //! comes from the simulation's own particle, a member of `m`'s cloud; the bag particles that
 //! descend from it are left out of the sums (leave-one-out), so each `L_h` is an unbiased
 //! estimate of `p(o | h, path)` from particles drawn independently of `o`. (Without it, the
-//! generating particle explains `o` far better than the belief does, and a sharp sensor makes
-//! every node overconfident in the generating hypothesis.) A hypothesis stays in every node's
+//! generating particle's near copies explain `o` better than the belief does and lean the node
+//! towards the hypothesis that generated it.) A hypothesis stays in every node's
 //! belief whatever the particles did, an observation that every bag particle explains equally
 //! leaves `b_H` as it was, and when no bag particle explains `o` the node keeps its parent's `b_H`
 //! (never the root's). With known states the estimate is the exact Bayes posterior. Nothing is
