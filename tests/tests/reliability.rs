@@ -593,3 +593,18 @@ fn a_deep_search_that_check_accepts_runs_without_overflowing_the_stack() {
     assert!(out.records[0].trace[0].queries >= 10_000);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_unset_cpu_budget_is_not_written_so_existing_folders_keep_their_hash() {
+    // A config written before `max_cpu_s` existed must hash as it did, or its output folder
+    // would be refused as another config's.
+    for c in [mdh_tests::toy_dpw_config("out", 2), toy_config("out", 2)] {
+        let spec = spec_of(&c).unwrap();
+        let text = serde_json::to_string(&spec.config).unwrap();
+        assert!(!text.contains("max_cpu_s"), "{text}");
+    }
+    let mut c = mdh_tests::toy_dpw_config("out", 2);
+    c["planner"]["max_cpu_s"] = json!(0.5);
+    let text = serde_json::to_string(&spec_of(&c).unwrap().config).unwrap();
+    assert!(text.contains("\"max_cpu_s\":0.5"), "{text}");
+}

@@ -907,7 +907,7 @@ pub const MAX_SEARCH_DEPTH: usize = 10_000;
 fn check_depth(p: &PlannerConfig, horizon: usize) -> Result<(), ConfigError> {
     let (field, depth) = match p {
         PlannerConfig::Dpw(o) => ("planner.depth", o.search.depth),
-        PlannerConfig::Pomcpow(o) => ("planner.max_depth", o.search.max_depth),
+        PlannerConfig::Pomcpow(o) => ("planner.max_depth", o.search.search.max_depth),
         _ => return Ok(()),
     };
     let effective = depth.min(horizon);

@@ -284,12 +284,18 @@ impl Chart {
             px + 3.0
         );
     }
+    /// A marker with a label beside it: to its right, or to its left near the plot's right edge,
+    /// so that the label stays out of the legend.
     pub(crate) fn point(&mut self, x: f64, y: f64, color: &str, label: &str) {
         let (px, py) = (self.px(x), self.py(y));
+        let (lx, anchor) = if px > self.left + 0.85 * self.pw() {
+            (px - 7.0, "end")
+        } else {
+            (px + 7.0, "start")
+        };
         let _ = writeln!(
             self.svg,
-            "<circle cx=\"{px:.2}\" cy=\"{py:.2}\" r=\"5\" fill=\"{color}\"/><text x=\"{:.2}\" y=\"{:.2}\">{}</text>",
-            px + 7.0,
+            "<circle cx=\"{px:.2}\" cy=\"{py:.2}\" r=\"5\" fill=\"{color}\"/><text x=\"{lx:.2}\" y=\"{:.2}\" text-anchor=\"{anchor}\">{}</text>",
             py - 7.0,
             esc(label)
         );

@@ -55,7 +55,12 @@ pub struct DpwConfig {
     /// Default none.
     #[cfg_attr(
         feature = "serde",
-        serde(rename = "max_cpu_s", with = "crate::seconds")
+        serde(
+            rename = "max_cpu_s",
+            with = "crate::seconds",
+            // Absent when unset, so that configs written without it keep their hash.
+            skip_serializing_if = "Option::is_none"
+        )
     )]
     pub max_cpu: Option<Duration>,
     /// Maximum search depth (steps). Default 10.

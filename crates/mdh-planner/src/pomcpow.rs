@@ -56,7 +56,12 @@ pub struct PomcpowConfig {
     /// Default none.
     #[cfg_attr(
         feature = "serde",
-        serde(rename = "max_cpu_s", with = "crate::seconds")
+        serde(
+            rename = "max_cpu_s",
+            with = "crate::seconds",
+            // Absent when unset, so that configs written without it keep their hash.
+            skip_serializing_if = "Option::is_none"
+        )
     )]
     pub max_cpu: Option<Duration>,
     /// Depth cap. Default unbounded (the `eps` rule then decides).
