@@ -25,6 +25,7 @@
 //! stopped (seeds fix every run), `--fresh` starts it over.
 
 use mdh_core::HypothesisRewardKind;
+use mdh_experiment::results::{binomial_se, success_in_time};
 use mdh_experiment::{RunOptions, Spec, SummaryRow, figures};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -603,21 +604,6 @@ fn tree_particles(args: &[String]) -> Result<(), String> {
         "tree-particles",
         &text,
     )
-}
-
-/// The binomial standard error of a percentage over `n` runs.
-fn binomial_se(pct: f64, n: usize) -> f64 {
-    let p = pct / 100.0;
-    100.0 * (p * (1.0 - p) / n.max(1) as f64).sqrt()
-}
-
-/// A row's success in time (%) with its binomial standard error, for the plots.
-fn success_in_time(r: &SummaryRow) -> mdh_experiment::MeanSem {
-    mdh_experiment::MeanSem {
-        mean: r.success_in_time_pct,
-        sem: binomial_se(r.success_in_time_pct, r.runs),
-        n: r.runs,
-    }
 }
 
 /// One problem's head-to-head table: a line per (row, planner and budget).

@@ -633,10 +633,15 @@ mod compare_tests {
 /// A row's success in time (%) with its binomial standard error `100 sqrt(p (1 - p) / n)`, for
 /// plots and comparisons.
 pub fn success_in_time(r: &SummaryRow) -> MeanSem {
-    let p = r.success_in_time_pct / 100.0;
     MeanSem {
         mean: r.success_in_time_pct,
-        sem: 100.0 * (p * (1.0 - p) / r.runs.max(1) as f64).sqrt(),
+        sem: binomial_se(r.success_in_time_pct, r.runs),
         n: r.runs,
     }
+}
+
+/// The binomial standard error, in percentage points, of a rate of `pct` % over `n` runs.
+pub fn binomial_se(pct: f64, n: usize) -> f64 {
+    let p = pct / 100.0;
+    100.0 * (p * (1.0 - p) / n.max(1) as f64).sqrt()
 }
