@@ -665,8 +665,9 @@ impl Config {
         let problem = registry.resolve(&c.problem)?;
         let facts = problem.facts();
         let n = facts.hypotheses;
+        // The kind first (does the problem support it?), then the kind's own values.
         problem.check_belief(&c.belief)?;
-        check_belief(&c.belief, problem.as_ref())?;
+        check_belief_values(&c.belief, problem.as_ref())?;
 
         let prior = match &c.prior {
             None => vec![1.0 / n as f64; n],
@@ -870,7 +871,7 @@ impl Config {
         // The problem block as its adapter reads it (defaults filled in): what config.json holds
         // and the hash covers.
         self.problem = problem.canonical();
-        let hash = config_hash(&self);
+        let hash = config_hash(&self)?;
         Ok(Spec {
             config: self,
             problem,
@@ -977,7 +978,7 @@ pub struct ProblemFacts {
 }
 
 /// The belief's own values, checked by the library's `validate` (one rule per field).
-fn check_belief(b: &BeliefConfig, problem: &dyn ResolvedProblem) -> Result<(), ConfigError> {
+fn check_belief_values(b: &BeliefConfig, problem: &dyn ResolvedProblem) -> Result<(), ConfigError> {
     match b {
         BeliefConfig::ParticleFilter(o) => {
             o.filter
@@ -1063,15 +1064,17 @@ fn check_rollout(r: &RolloutConfig, actions: usize) -> Result<(), ConfigError> {
 /// FNV-1a (64 bit) of the config's JSON without its output folder and run count: two configs with
 /// the same hash produce the same run for the same (point, run), so a folder can be grown by
 /// raising `runs`.
-pub fn config_hash(c: &Config) -> String {
+pub fn config_hash(c: &Config) -> Result<String, ConfigError> {
     let mut c = c.clone();
     c.output.clear();
     c.runs = 0;
-    let text = serde_json::to_string(&c).unwrap_or_default();
+    // A config that cannot be serialised has no hash: an error, never the hash of "".
+    let text = serde_json::to_string(&c)
+        .map_err(|e| ConfigError::new("(config)", "", format!("cannot be serialised: {e}")))?;
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in text.bytes() {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
-    format!("{h:016x}")
+    Ok(format!("{h:016x}"))
 }

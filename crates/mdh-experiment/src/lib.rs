@@ -190,7 +190,10 @@ fn check_folder(folder: &Path, spec: &Spec) -> Result<(), ExperimentError> {
     let cfg_path = folder.join(CONFIG_FILE);
     if cfg_path.exists() {
         let old = Config::from_file(&cfg_path)?;
-        let old_hash = config::config_hash(&old);
+        let old_hash = config::config_hash(&old).map_err(|source| ExperimentError::ConfigFile {
+            path: cfg_path.clone(),
+            source,
+        })?;
         if old_hash != spec.hash {
             return Err(ExperimentError::Mismatch(format!(
                 "{} holds results of another config (hash {old_hash}, this one {}): choose another \
