@@ -32,10 +32,6 @@ impl Problem for ToyProblem {
         Beliefs::new().exact(ToyUpdater::new)
     }
 
-    fn action_label(&self, a: &usize) -> String {
-        a.to_string()
-    }
-
     fn observation_summary(&self, o: &bool) -> serde_json::Value {
         serde_json::Value::Bool(*o)
     }

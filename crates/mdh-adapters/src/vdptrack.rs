@@ -155,10 +155,6 @@ impl Problem for VdpTrackProblem {
         Beliefs::new().particle_filter().factored_particle_filter()
     }
 
-    fn action_label(&self, a: &usize) -> String {
-        a.to_string()
-    }
-
     fn observation_summary(&self, o: &VdpObservation) -> serde_json::Value {
         serde_json::json!({ "detected": o.detected, "ranges": o.ranges })
     }

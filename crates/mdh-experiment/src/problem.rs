@@ -71,11 +71,17 @@ pub trait Problem: Clone + Send + Sync + 'static {
         Ok(())
     }
 
-    /// A short label of an action for the trace and the root statistics (e.g. `"2"`).
-    fn action_label(&self, a: &<Self::Model as Pomdp>::Action) -> String;
+    /// A short label of an action for the trace, the root statistics and the action counts
+    /// (e.g. `"2"`, `"measure"`). Default: the action's `Debug` form (`2` for an index).
+    fn action_label(&self, a: &<Self::Model as Pomdp>::Action) -> String {
+        format!("{a:?}")
+    }
 
-    /// A compact JSON summary of an observation for the trace.
-    fn observation_summary(&self, o: &<Self::Model as Pomdp>::Observation) -> serde_json::Value;
+    /// A compact JSON summary of an observation for the trace. Default: its `Debug` form as a
+    /// JSON string.
+    fn observation_summary(&self, o: &<Self::Model as Pomdp>::Observation) -> serde_json::Value {
+        serde_json::Value::String(format!("{o:?}"))
+    }
 
     /// Whether action `a` at step `t` departs from the problem's nominal plan (`None`, the
     /// default, when the problem has no nominal plan). `world` is hypothesis 0's model.

@@ -118,12 +118,6 @@ impl Problem for WalkProblem {
     fn beliefs(&self) -> Beliefs<Walk> {
         Beliefs::new().ukf_without_likelihood::<1, 1>()
     }
-    fn action_label(&self, a: &usize) -> String {
-        a.to_string()
-    }
-    fn observation_summary(&self, o: &Option<f64>) -> serde_json::Value {
-        serde_json::json!(o)
-    }
 }
 
 fn config(planner: serde_json::Value, belief: serde_json::Value) -> Config {
