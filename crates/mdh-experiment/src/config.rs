@@ -55,19 +55,41 @@ impl ConfigError {
 }
 
 /// Who the true hypothesis of an episode is: an index, or `"prior"` (drawn per run from the prior
-/// with the run's seed).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
+/// with the run's seed). In JSON a number or the string `"prior"`; anything else is an error
+/// saying so.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum TrueHypothesis {
-    /// A fixed hypothesis index.
+    /// A fixed hypothesis index (checked against the number of hypotheses by validation).
     Index(usize),
-    /// A rule by name; only `"prior"` is allowed.
-    Rule(String),
+    /// Drawn per run from the prior.
+    #[default]
+    Prior,
 }
 
-impl Default for TrueHypothesis {
-    fn default() -> Self {
-        Self::Rule("prior".into())
+impl Serialize for TrueHypothesis {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Self::Index(i) => s.serialize_u64(*i as u64),
+            Self::Prior => s.serialize_str("prior"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for TrueHypothesis {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        match serde_json::Value::deserialize(d)? {
+            serde_json::Value::String(r) if r == "prior" => Ok(Self::Prior),
+            serde_json::Value::Number(n) if n.as_u64().is_some() => n
+                .as_u64()
+                .and_then(|i| usize::try_from(i).ok())
+                .map(Self::Index)
+                .ok_or_else(|| D::Error::custom(format!("{n} is not a hypothesis index"))),
+            other => Err(D::Error::custom(format!(
+                "{} is neither \"prior\" nor a hypothesis index (a number >= 0)",
+                short(&other)
+            ))),
+        }
     }
 }
 
@@ -710,14 +732,7 @@ impl Config {
                     format!("must be a hypothesis index below {n}, or \"prior\""),
                 ));
             }
-            TrueHypothesis::Rule(r) if r == "prior" => None,
-            TrueHypothesis::Rule(r) => {
-                return Err(ConfigError::new(
-                    "true_hypothesis",
-                    format!("{r:?}"),
-                    format!("must be \"prior\" or a hypothesis index below {n}"),
-                ));
-            }
+            TrueHypothesis::Prior => None,
         };
         let rule = DecisionRule::new(c.decision.eps, c.decision.tau)
             .map_err(|e| ConfigError::from_core("decision", e.into()))?;
