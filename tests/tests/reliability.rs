@@ -608,3 +608,19 @@ fn an_unset_cpu_budget_is_not_written_so_existing_folders_keep_their_hash() {
     let text = serde_json::to_string(&spec_of(&c).unwrap().config).unwrap();
     assert!(text.contains("\"max_cpu_s\":0.5"), "{text}");
 }
+
+#[test]
+fn a_last_record_without_its_newline_is_terminated_before_new_runs_are_appended() {
+    let dir = scratch("unterminated");
+    let two = spec_of(&toy_config("unused", 2)).unwrap();
+    let three = spec_of(&toy_config("unused", 3)).unwrap();
+    mdh_experiment::run_experiment(&two, &opts(&dir, Shard::ALL, false)).unwrap();
+    let path = dir.join("runs.jsonl");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, text.trim_end()).unwrap();
+    let out = mdh_experiment::run_experiment(&three, &opts(&dir, Shard::ALL, false)).unwrap();
+    assert_eq!((out.ran, out.skipped), (4, 8));
+    // Every line is one record: the first new one did not run into the unterminated last one.
+    assert_eq!(units_in(&path).len(), 12);
+    let _ = std::fs::remove_dir_all(&dir);
+}

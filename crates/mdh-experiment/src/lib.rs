@@ -249,21 +249,19 @@ pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, Experim
         writer.truncate()?;
         Vec::new()
     } else {
-        let scan = store::scan_runs(&runs_path, false)?;
-        let found = scan
-            .records
-            .iter()
+        let mut scan = store::scan_runs(&runs_path)?;
+        let found = std::mem::take(&mut scan.records)
+            .into_iter()
             .map(|(record, line)| store::Located {
-                record: record.clone(),
+                record,
                 file: runs_path.clone(),
-                line: *line,
+                line,
             })
             .collect();
         let existing = store::dedupe_checked(spec, found)?;
-        if scan.torn.is_some() {
-            store::scan_runs(&runs_path, true)?;
-            notes.extend(scan.torn_message(&runs_path, true));
-        }
+        // Checked: now the file may be made to end in a complete line before appending.
+        scan.repair(&runs_path)?;
+        notes.extend(scan.torn_message(&runs_path, true));
         existing
     };
     store::write_atomic(&cfg_path, &resolved_config_text(spec, &folder)?)?;

@@ -114,8 +114,12 @@ pub struct RunsScan {
     /// The records, each with its 1-based line number.
     pub records: Vec<(RunRecord, usize)>,
     /// A torn last line (a write cut by a killed process), not counted: its line number and
-    /// length in bytes. With `repair` it was cut from the file.
+    /// length in bytes.
     pub torn: Option<(usize, usize)>,
+    /// The last record is complete but lacks its newline.
+    pub unterminated: bool,
+    /// The length of the file up to the end of its last complete record.
+    kept_bytes: u64,
 }
 
 impl RunsScan {
@@ -134,14 +138,35 @@ impl RunsScan {
             )
         })
     }
+
+    /// Makes the file at `path` (the one scanned) end in a complete line, so that appending
+    /// starts a new record: cuts the torn last line, or terminates a last record that lacks its
+    /// newline. Does nothing to a file that already does.
+    pub fn repair(&self, path: &Path) -> Result<(), ExperimentError> {
+        let io = |e| ExperimentError::io(path, e);
+        if self.torn.is_some() {
+            let f = std::fs::OpenOptions::new()
+                .write(true)
+                .open(path)
+                .map_err(io)?;
+            f.set_len(self.kept_bytes).map_err(io)?;
+        } else if self.unterminated {
+            let mut f = std::fs::OpenOptions::new()
+                .append(true)
+                .open(path)
+                .map_err(io)?;
+            f.write_all(b"\n").map_err(io)?;
+        }
+        Ok(())
+    }
 }
 
-/// Reads a JSONL file of run records. A last line without its newline that does not parse but is
-/// the beginning of a record (a write torn by a killed process) is reported in
-/// [`RunsScan::torn`] and, when `repair` is set, cut from the file; any other unparsable line,
-/// including a last line that is not the beginning of a record, is an error naming the file and
-/// line, and nothing is cut. A path that is not a regular file is refused.
-pub fn scan_runs(path: &Path, repair: bool) -> Result<RunsScan, ExperimentError> {
+/// Reads a JSONL file of run records without changing it. A last line without its newline that
+/// does not parse but is the beginning of a record (a write torn by a killed process) is reported
+/// in [`RunsScan::torn`] ([`RunsScan::repair`] cuts it); any other unparsable line, including a
+/// last line that is not the beginning of a record, is an error naming the file and line. A path
+/// that is not a regular file is refused.
+pub fn scan_runs(path: &Path) -> Result<RunsScan, ExperimentError> {
     check_regular(path)?;
     let bytes = std::fs::read(path).map_err(|e| ExperimentError::io(path, e))?;
     let mut scan = RunsScan::default();
@@ -163,32 +188,13 @@ pub fn scan_runs(path: &Path, repair: bool) -> Result<RunsScan, ExperimentError>
             continue;
         }
         match serde_json::from_slice::<RunRecord>(text) {
-            Ok(r) if complete => {
-                scan.records.push((r, line_no));
-                good_end = end + 1;
-            }
-            // A complete record missing only its newline: keep it, and terminate it on repair.
             Ok(r) => {
                 scan.records.push((r, line_no));
-                if repair {
-                    let mut f = std::fs::OpenOptions::new()
-                        .append(true)
-                        .open(path)
-                        .map_err(|e| ExperimentError::io(path, e))?;
-                    f.write_all(b"\n")
-                        .map_err(|e| ExperimentError::io(path, e))?;
-                }
-                good_end = bytes.len();
+                // A complete record missing only its newline is kept; repair terminates it.
+                scan.unterminated = !complete;
+                good_end = if complete { end + 1 } else { bytes.len() };
             }
             Err(_) if !complete && is_record_prefix(text) => {
-                if repair {
-                    let f = std::fs::OpenOptions::new()
-                        .write(true)
-                        .open(path)
-                        .map_err(|e| ExperimentError::io(path, e))?;
-                    f.set_len(good_end as u64)
-                        .map_err(|e| ExperimentError::io(path, e))?;
-                }
                 scan.torn = Some((line_no, bytes.len() - good_end));
                 break;
             }
@@ -212,6 +218,7 @@ pub fn scan_runs(path: &Path, repair: bool) -> Result<RunsScan, ExperimentError>
         }
         start = end + 1;
     }
+    scan.kept_bytes = good_end as u64;
     Ok(scan)
 }
 
@@ -221,13 +228,14 @@ fn is_record_prefix(text: &[u8]) -> bool {
     text[..n] == RECORD_START[..n]
 }
 
-/// The records of a runs file ([`scan_runs`] without the line numbers and the torn-line note).
+/// The records of a runs file ([`scan_runs`] without the line numbers and the torn-line note),
+/// and with `repair`, the file made to end in a complete line ([`RunsScan::repair`]).
 pub fn read_runs(path: &Path, repair: bool) -> Result<Vec<RunRecord>, ExperimentError> {
-    Ok(scan_runs(path, repair)?
-        .records
-        .into_iter()
-        .map(|(r, _)| r)
-        .collect())
+    let scan = scan_runs(path)?;
+    if repair {
+        scan.repair(path)?;
+    }
+    Ok(scan.records.into_iter().map(|(r, _)| r).collect())
 }
 
 /// Every `runs*.jsonl` file of a folder (sorted by name).
@@ -475,7 +483,7 @@ pub fn read_folder_all(
     let mut all = Vec::new();
     let mut notes = Vec::new();
     for f in run_files(folder)? {
-        let scan = scan_runs(&f, false)?;
+        let scan = scan_runs(&f)?;
         notes.extend(scan.torn_message(&f, false));
         all.extend(scan.records.into_iter().map(|(record, line)| Located {
             record,
