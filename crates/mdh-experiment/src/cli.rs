@@ -273,9 +273,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             Ok(())
         }
         Command::Figures { folder, out } => {
-            let spec = crate::load_folder_spec(&folder, registry)?;
-            let (all, notes) = crate::store::read_folder_all(&folder, &spec)?;
-            let records = crate::store::counted(&spec, all);
+            let (spec, records, notes) = crate::load_folder(&folder, registry)?;
             for note in notes {
                 eprintln!("{}: note: {note}", program_name());
             }
@@ -288,8 +286,10 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
         Command::Compare { folders, out } => {
             let mut experiments = Vec::new();
             for folder in &folders {
-                let spec = crate::load_folder_spec(folder, registry)?;
-                let records = crate::store::read_folder_runs(folder, &spec)?;
+                let (spec, records, notes) = crate::load_folder(folder, registry)?;
+                for note in notes {
+                    eprintln!("{}: note: {note}", program_name());
+                }
                 let mut name = spec.name().to_string();
                 // Two folders of one config are told apart by their folder names.
                 if experiments

@@ -336,13 +336,12 @@ pub fn write_figures(
             ));
         }
     }
-    let mut paths = Vec::new();
-    for (file, svg) in panels {
-        let path = out.join(file);
-        std::fs::write(&path, svg).map_err(|e| crate::ExperimentError::io(&path, e))?;
-        paths.push(path);
-    }
-    Ok(paths)
+    crate::store::write_all(
+        panels
+            .into_iter()
+            .map(|(f, svg)| (out.join(f), svg))
+            .collect(),
+    )
 }
 
 /// One experiment of a comparison: its config's name and its summary rows.
@@ -425,11 +424,10 @@ pub fn write_comparison(
             ),
         ),
     ];
-    let mut paths = Vec::new();
-    for (file, text) in files {
-        let path = out.join(file);
-        crate::store::write_atomic(&path, &text)?;
-        paths.push(path);
-    }
-    Ok(paths)
+    crate::store::write_all(
+        files
+            .into_iter()
+            .map(|(f, text)| (out.join(f), text))
+            .collect(),
+    )
 }

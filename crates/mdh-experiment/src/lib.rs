@@ -394,11 +394,22 @@ pub fn merge(folder: &Path, registry: &Registry) -> Result<Outcome, ExperimentEr
 /// Rebuilds the summary and plots of a folder from its runs files. An unfinished sweep is
 /// summarised as it is, and [`Outcome::missing`] (and `summary.md`) say what is missing.
 pub fn report(folder: &Path, registry: &Registry) -> Result<Outcome, ExperimentError> {
-    let spec = load_folder_spec(folder, registry)?;
-    let (all, notes) = store::read_folder_all(folder, &spec)?;
-    let mut out = summarised(folder, &spec, store::counted(&spec, all))?;
+    let (spec, records, notes) = load_folder(folder, registry)?;
+    let mut out = summarised(folder, &spec, records)?;
     out.notes = notes;
     Ok(out)
+}
+
+/// An output folder's spec, the runs it counts (checked and deduplicated) and the notes on its
+/// runs files (a torn last line): what `report`, `figures` and `compare` read.
+pub fn load_folder(
+    folder: &Path,
+    registry: &Registry,
+) -> Result<(Spec, Vec<RunRecord>, Vec<String>), ExperimentError> {
+    let spec = load_folder_spec(folder, registry)?;
+    let (all, notes) = store::read_folder_all(folder, &spec)?;
+    let records = store::counted(&spec, all);
+    Ok((spec, records, notes))
 }
 
 /// Writes the summary and plots of `records` into `folder` and reports them (nothing was run).

@@ -587,12 +587,7 @@ pub fn write_plots(
             ));
         }
     }
-    let mut paths = Vec::new();
-    for (p, svg) in out {
-        std::fs::write(&p, svg).map_err(|e| crate::ExperimentError::io(&p, e))?;
-        paths.push(p);
-    }
-    Ok(paths)
+    crate::store::write_all(out)
 }
 
 #[cfg(test)]

@@ -31,6 +31,14 @@ pub fn write_atomic(path: &Path, text: &str) -> Result<(), ExperimentError> {
     std::fs::rename(&tmp, path).map_err(|e| ExperimentError::io(path, e))
 }
 
+/// Writes each `(path, text)` with [`write_atomic`] and returns the paths, in order.
+pub fn write_all(files: Vec<(PathBuf, String)>) -> Result<Vec<PathBuf>, ExperimentError> {
+    files
+        .into_iter()
+        .map(|(path, text)| write_atomic(&path, &text).map(|()| path))
+        .collect()
+}
+
 /// A runs file opened for appending and locked against a second writer (an advisory lock that
 /// the operating system releases when the process ends, however it ends).
 #[derive(Debug)]
