@@ -624,3 +624,29 @@ fn a_last_record_without_its_newline_is_terminated_before_new_runs_are_appended(
     assert_eq!(units_in(&path).len(), 12);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_record_written_before_action_counts_is_the_same_run_as_one_with_them() {
+    // A shard merged by an older binary (no action counts) and the same units run again now must
+    // merge as duplicates, not as a conflict.
+    let spec = spec_of(&toy_config("unused", 2)).unwrap();
+    let dir = scratch("old-records");
+    for i in 1..=2 {
+        mdh_experiment::run_experiment(&spec, &opts(&dir, Shard { index: i, count: 2 }, false))
+            .unwrap();
+    }
+    let path = dir.join("runs-shard-1-of-2.jsonl");
+    let old: String = std::fs::read_to_string(&path)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v.as_object_mut().unwrap().remove("action_counts");
+            format!("{v}\n")
+        })
+        .collect();
+    std::fs::write(dir.join("runs.jsonl"), old).unwrap();
+    let out = mdh_experiment::merge(&dir, &mdh_adapters::builtin()).unwrap();
+    assert_eq!(out.records.len(), 8);
+    let _ = std::fs::remove_dir_all(&dir);
+}

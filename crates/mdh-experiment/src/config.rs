@@ -84,7 +84,7 @@ impl<'de> Deserialize<'de> for TrueHypothesis {
                 .as_u64()
                 .and_then(|i| usize::try_from(i).ok())
                 .map(Self::Index)
-                .ok_or_else(|| D::Error::custom(format!("{n} is not a hypothesis index"))),
+                .ok_or_else(|| D::Error::custom(format!("{n} is too large an index"))),
             other => Err(D::Error::custom(format!(
                 "{} is neither \"prior\" nor a hypothesis index (a number >= 0)",
                 short(&other)

@@ -447,7 +447,7 @@ pub fn dedupe_checked(
             )));
         }
         match seen.get(&r.unit()) {
-            Some(prev) if prev.record.without_timings() != r.without_timings() => {
+            Some(prev) if !same_run(&prev.record, r) => {
                 return Err(ExperimentError::Mismatch(format!(
                     "run (point {}, run {}) appears twice with different results: in {} and in {}",
                     r.point,
@@ -472,6 +472,17 @@ pub fn dedupe_checked(
         }
     }
     Ok(seen.into_values().map(|l| l.record).collect())
+}
+
+/// Whether two records of one unit hold the same run: equal but for the timings, and but for the
+/// action counts when one of them predates them (an empty map).
+fn same_run(a: &RunRecord, b: &RunRecord) -> bool {
+    let (mut a, mut b) = (a.without_timings(), b.without_timings());
+    if a.action_counts.is_empty() || b.action_counts.is_empty() {
+        a.action_counts.clear();
+        b.action_counts.clear();
+    }
+    a == b
 }
 
 /// The runs a summary of `spec` counts: those with `run < runs`.
