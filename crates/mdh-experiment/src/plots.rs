@@ -150,8 +150,7 @@ impl Chart {
              <text x=\"{tx}\" y=\"22\" text-anchor=\"middle\" font-size=\"15\">{title}</text>\n",
             w = c.w,
             h = c.h,
-            // Centred on the whole width: a long experiment name still fits.
-            tx = c.w / 2.0,
+            tx = c.left + c.pw() / 2.0,
             title = esc(title)
         );
         let (x0, y0, x1, y1) = (c.left, c.top + c.ph(), c.left + c.pw(), c.top);
@@ -288,14 +287,20 @@ impl Chart {
     /// so that the label stays out of the legend.
     pub(crate) fn point(&mut self, x: f64, y: f64, color: &str, label: &str) {
         let (px, py) = (self.px(x), self.py(y));
-        let (lx, anchor) = if px > self.left + 0.85 * self.pw() {
-            (px - 7.0, "end")
+        // The start-anchored form is the one the figures in docs/ were drawn with.
+        let anchor = if !label.is_empty() && px > self.left + 0.85 * self.pw() {
+            " text-anchor=\"end\""
         } else {
-            (px + 7.0, "start")
+            ""
+        };
+        let lx = if anchor.is_empty() {
+            px + 7.0
+        } else {
+            px - 7.0
         };
         let _ = writeln!(
             self.svg,
-            "<circle cx=\"{px:.2}\" cy=\"{py:.2}\" r=\"5\" fill=\"{color}\"/><text x=\"{lx:.2}\" y=\"{:.2}\" text-anchor=\"{anchor}\">{}</text>",
+            "<circle cx=\"{px:.2}\" cy=\"{py:.2}\" r=\"5\" fill=\"{color}\"/><text x=\"{lx:.2}\" y=\"{:.2}\"{anchor}>{}</text>",
             py - 7.0,
             esc(label)
         );
