@@ -89,6 +89,15 @@ pub trait Pomdp {
         rng: &mut R,
     ) -> Self::State;
 
+    /// Whether [`transition`](Self::transition)'s distribution is the same for every action: the
+    /// action changes only what is observed or rewarded (sensor tasking, pointing a camera), not
+    /// how the state moves. A planner may then propagate one sample of a node's states and share
+    /// it among the node's actions (MdhPomcpow's bags). `false` by default; return `true` only
+    /// when it holds for every state and action.
+    fn transition_ignores_action(&self) -> bool {
+        false
+    }
+
     /// Draws `s'` for a batch of `B` states, as `B` calls of [`transition`](Self::transition) in
     /// order would (which is the default). Particle filters propagate through this method, so a
     /// problem may override it to interleave the batch's independent computations (e.g.

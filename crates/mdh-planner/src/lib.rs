@@ -31,6 +31,7 @@ pub use dpw::{ActionGenerator, Dpw, DpwConfig, NodeInfo, SampleAction};
 pub use mdh_pomcpow::{
     ActionNodeInfo, IN_PLAY, MdhActionGenerator, MdhPomcpow, MdhPomcpowBmdpPlanner,
     MdhPomcpowConfig, MdhPomcpowPlanner, ObservationNodeInfo, SampleParticleAction,
+    in_play_threshold,
 };
 pub use pomcpow::{
     BeliefView, FoRollout, MaxUcb, ParticleSet, Pomcpow, PomcpowActionGenerator, PomcpowConfig,

@@ -44,7 +44,7 @@
 //! `w rho_H(m)` = [`HypothesisReward::weighted`] of `b_H(m)`, with the decision state of the
 //! path: the root's real decision, else the first node on the path from the root that counts as
 //! decided. A node counts as decided only when its `b_H` passes the [`mdh_core::DecisionRule`]
-//! *and* every hypothesis in play (node probability at least [`IN_PLAY`]) has an effective sample
+//! *and* every hypothesis in play (node probability at least [`IN_PLAY`] times `eps`) has an effective sample
 //! size of at least `min_ess` in its cloud (after a resample, copies of one particle count once:
 //! the ESS is scaled by the parent's effective share), and the leave-one-out left particles;
 //! otherwise it inherits its parent's decision state. So
@@ -67,10 +67,19 @@ use rand::{Rng, RngExt};
 use std::marker::PhantomData;
 use std::time::Instant;
 
-/// A hypothesis is *in play* at a node when its probability there is at least this; only those
-/// need `min_ess` effective particles for the node to count as decided. Below it a hypothesis
-/// changes no decision of the rule `max b_H >= 1 - eps` for any `eps >= 0.01`.
-pub const IN_PLAY: f64 = 1e-3;
+/// A hypothesis is *in play* at a node when its probability there is at least this share of the
+/// decision rule's `eps` (the mass `max b_H >= 1 - eps` leaves to the other hypotheses; 0.001 at
+/// `eps` 0.2); only those need `min_ess` effective particles for the node to count as decided.
+/// Below it a hypothesis could move the winner's probability by at most a fiftieth of `eps` if
+/// its likelihood were underestimated by a factor of 5. (At 0.01 at `eps` 0.2 the
+/// linear-Gaussian calibration test missed fewer decided nodes, 3.0 % against 4.6 %, but SDA's
+/// nodes were falsely decided up to twice as often; docs/experiments/planners.md.)
+pub const IN_PLAY: f64 = 0.005;
+
+/// The probability from which a hypothesis is in play under a rule with this `eps` ([`IN_PLAY`]).
+pub fn in_play_threshold(eps: f64) -> f64 {
+    IN_PLAY * eps
+}
 
 /// Options of [`MdhPomcpow`]: POMCPOW's own ([`PomcpowConfig`], named and defaulted as
 /// POMCPOW.jl's `POMCPOWSolver`; the leaf estimate is the planner's `V` argument) plus the bag
@@ -237,16 +246,20 @@ impl<P: Pomdp> MdhActionGenerator<P> for SampleParticleAction {
 }
 
 /// One bag particle of an action node: a state of the parent node's cloud, its successor under
-/// the action, the base reward of the step, its prior weight (`ln`, normalised within its
-/// hypothesis) and the index of the cloud particle it descends from (`NONE` at the root).
+/// the action, its prior weight (`ln`, normalised within its hypothesis) and the index of the
+/// cloud particle it descends from (`NONE` at the root). The step's base reward is computed when
+/// the particle is drawn, so that one bag can serve every action of a node.
 #[derive(Debug, Clone)]
 struct BagParticle<S> {
     state: S,
     next: S,
-    reward: f64,
     log_w: f64,
     ancestor: u32,
 }
+
+/// Bag particles are propagated in batches of this size ([`Pomdp::transitions`]), so a problem
+/// that integrates a batch in lock-step does so for the bags too.
+const BAG_BATCH: usize = 8;
 
 /// What a test or a diagnostic sees of one observation node after a search.
 #[derive(Debug, Clone, PartialEq)]
@@ -347,6 +360,9 @@ pub struct MdhPomcpow<P: ObservationModel, V, G = SampleParticleAction> {
     h_backups: Vec<u64>,
     h_count: Vec<u64>,
     h_decision: Vec<Option<Decision>>,
+    /// The action node whose bag the node's actions share (`NONE` until one is drawn), when the
+    /// models' transitions ignore the action.
+    h_bag: Vec<u32>,
     a_parent: Vec<u32>,
     a_base: Vec<f64>,
     a_reward: Vec<f64>,
@@ -359,6 +375,12 @@ pub struct MdhPomcpow<P: ObservationModel, V, G = SampleParticleAction> {
     /// resample (copies of one particle count once). The gate scales the clouds' ESS by it.
     a_distinct: Vec<f64>,
     bag: Vec<BagParticle<P::State>>,
+    /// Whether every model's transition ignores the action ([`Pomdp::transition_ignores_action`]):
+    /// then the actions of a node share one bag.
+    share_bags: bool,
+    /// Reused buffers of a bag being drawn: `(state, ln w, ancestor)`, and the successors.
+    bag_draw: Vec<(P::State, f64, u32)>,
+    bag_next: Vec<P::State>,
     n_h: usize,
     depth_reached: usize,
     t0: usize,
@@ -405,6 +427,7 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
             return Err(Error::invalid("hypotheses", models.len(), "too many"));
         }
         check_action_space(config.search.enable_action_pw, first.actions())?;
+        let share_bags = models.iter().all(|m| m.transition_ignores_action());
         Ok(Self {
             models,
             reward,
@@ -425,6 +448,7 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
             h_backups: Vec::new(),
             h_count: Vec::new(),
             h_decision: Vec::new(),
+            h_bag: Vec::new(),
             a_parent: Vec::new(),
             a_base: Vec::new(),
             a_reward: Vec::new(),
@@ -432,6 +456,9 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
             a_generated: Vec::new(),
             a_distinct: Vec::new(),
             bag: Vec::new(),
+            share_bags,
+            bag_draw: Vec::new(),
+            bag_next: Vec::new(),
             n_h: 0,
             depth_reached: 0,
             t0: 0,
@@ -483,6 +510,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             h_backups: self.h_backups,
             h_count: self.h_count,
             h_decision: self.h_decision,
+            h_bag: self.h_bag,
             a_parent: self.a_parent,
             a_base: self.a_base,
             a_reward: self.a_reward,
@@ -490,6 +518,9 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
             a_generated: self.a_generated,
             a_distinct: self.a_distinct,
             bag: self.bag,
+            share_bags: self.share_bags,
+            bag_draw: self.bag_draw,
+            bag_next: self.bag_next,
             n_h: 0,
             depth_reached: 0,
             t0: 0,
@@ -738,6 +769,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_backups.clear();
         self.h_count.clear();
         self.h_decision.clear();
+        self.h_bag.clear();
         self.a_parent.clear();
         self.a_base.clear();
         self.a_reward.clear();
@@ -764,6 +796,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_backups.reserve(h);
         self.h_count.reserve(h);
         self.h_decision.reserve(h);
+        self.h_bag.reserve(h);
         let a = n.saturating_sub(self.a_parent.len());
         self.a_parent.reserve(a);
         self.a_base.reserve(a);
@@ -835,6 +868,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_backups.push(0);
         self.h_count.push(1);
         self.h_decision.push(decision);
+        self.h_bag.push(NONE);
         self.n_h = 1;
     }
 
@@ -861,6 +895,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         self.h_backups.push(0);
         self.h_count.push(1);
         self.h_decision.push(decision);
+        self.h_bag.push(NONE);
         self.tree.link_child(anode, id);
         self.n_h += 1;
         id
@@ -886,16 +921,23 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         node: usize,
         k: usize,
         rng: &mut R,
-    ) -> (P::State, f64, u32) {
+    ) -> Result<(P::State, f64, u32)> {
+        let model = &self.models[k];
         if node == 0 {
-            return (root.sample_state(k, &self.models[k], rng), 0.0, NONE);
+            return Ok((root.sample_state(k, model, rng), 0.0, NONE));
         }
         let m = self.config.bag_size;
         let base = (node - 1) * self.nm() + k * m;
         let i = draw_cum(&self.h_cum[base..base + m], rng);
-        let bag = self.a_bag[self.h_parent[node] as usize] as usize;
-        let p = &self.bag[bag + k * m + i];
-        (p.next.clone(), p.reward, i as u32)
+        let anode = self.h_parent[node] as usize;
+        let p = &self.bag[self.a_bag[anode] as usize + k * m + i];
+        let reward = if model.is_terminal(&p.state) {
+            0.0
+        } else {
+            model.reward(&p.state, &self.tree.a_action[anode], &p.next)
+        };
+        check_reward(reward)?;
+        Ok((p.next.clone(), reward, i as u32))
     }
 
     /// Draws a simulation particle at node `node`: `h ~ b_H(node)`, the state from its cloud
@@ -905,11 +947,11 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         root: &B,
         node: u32,
         rng: &mut R,
-    ) -> Continue<P::State> {
+    ) -> Result<Continue<P::State>> {
         let (n, c) = (self.models.len(), node as usize);
         let k = draw_hypothesis(&self.h_log_b[c * n..(c + 1) * n], rng);
-        let (s, r, i) = self.draw_from_cloud(root, c, k, rng);
-        (node, k, s, r, i)
+        let (s, r, i) = self.draw_from_cloud(root, c, k, rng)?;
+        Ok((node, k, s, r, i))
     }
 
     /// `h ~ b_H` of the real belief.
@@ -971,6 +1013,10 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
     /// weights while its effective size is at least `M / 2`, else a systematic resample of it
     /// (equal weights), as a particle filter does. Each bag particle remembers the cloud
     /// particle it descends from, for the leave-one-out of [`score`](Self::score).
+    /// Draws action node `anode`'s bag at its first simulation (see the module docs): per
+    /// hypothesis `M` particles from the parent node's cloud, each stepped by its hypothesis'
+    /// model in batches of [`BAG_BATCH`]. When the models' transitions ignore the action, the
+    /// node's actions share the bag of the first one drawn.
     fn ensure_bag<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &mut self,
         root: &B,
@@ -983,6 +1029,16 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         }
         let parent = self.a_parent[ai] as usize;
         let (n, m) = (self.models.len(), self.config.bag_size);
+        if self.share_bags {
+            let owner = self.h_bag[parent] as usize;
+            if owner != NONE as usize {
+                self.a_bag[ai] = self.a_bag[owner];
+                self.a_distinct
+                    .copy_within(owner * n..(owner + 1) * n, ai * n);
+                return Ok(());
+            }
+            self.h_bag[parent] = anode;
+        }
         let equal = -(m as f64).ln();
         self.a_bag[ai] = self.bag.len() as u32;
         for k in 0..n {
@@ -1006,10 +1062,12 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                     (ess * self.a_distinct[up] / m as f64).min(1.0)
                 };
             }
+            let model = &self.models[k];
             let u0 = rng.random::<f64>();
+            self.bag_draw.clear();
             for j in 0..m {
-                let (state, log_w, ancestor) = match &cloud {
-                    None => (root.sample_state(k, &self.models[k], rng), equal, NONE),
+                self.bag_draw.push(match &cloud {
+                    None => (root.sample_state(k, model, rng), equal, NONE),
                     Some(c) => {
                         let cum = &self.h_cum[c.clone()];
                         let total = cum[m - 1];
@@ -1024,24 +1082,33 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                         };
                         (self.bag[parent_bag + i].next.clone(), log_w, i as u32)
                     }
-                };
-                let (model, a) = (&self.models[k], &self.tree.a_action[ai]);
-                let (next, reward) = if model.is_terminal(&state) {
-                    (state.clone(), 0.0)
-                } else {
-                    let next = model.transition(&state, a, rng);
-                    let r = model.reward(&state, a, &next);
-                    (next, r)
-                };
-                check_reward(reward)?;
-                self.bag.push(BagParticle {
-                    state,
-                    next,
-                    reward,
-                    log_w,
-                    ancestor,
                 });
             }
+            let a = &self.tree.a_action[ai];
+            self.bag_next.clear();
+            for chunk in self.bag_draw.chunks(BAG_BATCH) {
+                if chunk.len() == BAG_BATCH && !chunk.iter().any(|p| model.is_terminal(&p.0)) {
+                    let states: [&P::State; BAG_BATCH] = std::array::from_fn(|i| &chunk[i].0);
+                    self.bag_next.extend(model.transitions(states, a, rng));
+                } else {
+                    for (state, _, _) in chunk {
+                        self.bag_next.push(if model.is_terminal(state) {
+                            state.clone()
+                        } else {
+                            model.transition(state, a, rng)
+                        });
+                    }
+                }
+            }
+            let particles = self.bag_draw.drain(..).zip(self.bag_next.drain(..));
+            self.bag.extend(
+                particles.map(|((state, log_w, ancestor), next)| BagParticle {
+                    state,
+                    next,
+                    log_w,
+                    ancestor,
+                }),
+            );
         }
         Ok(())
     }
@@ -1158,9 +1225,10 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
                 *l -= z;
             }
             let min_ess = self.config.min_ess;
+            let in_play = in_play_threshold(self.reward.rule().eps());
             for k in 0..n {
                 let ess = ess_of(&sc.cum[k * m..(k + 1) * m]) * self.a_distinct[ai * n + k];
-                if sc.log_b[k].exp() >= IN_PLAY && ess < min_ess {
+                if sc.log_b[k].exp() >= in_play && ess < min_ess {
                     sc.gate = false;
                 }
             }
@@ -1326,7 +1394,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
         } else {
             self.pick_child(anode, rng)
         };
-        let next = self.draw_particle(root, c, rng);
+        let next = self.draw_particle(root, c, rng)?;
         let (c, r) = (next.0 as usize, next.3);
         let below = before.or(self.h_decision[c]);
         let (gb, gr) = self.simulate(root, next, d - 1, below, rng)?;

@@ -10,7 +10,9 @@ use mdh_core::{
     HypothesisReward, HypothesisRewardKind, JointBelief, MdhBmdp, ObservationModel, Planner, Pomdp,
     RandomPolicy, Update, Updater, negative_entropy, rng_from_seed,
 };
-use mdh_planner::{FoRollout, IN_PLAY, MaxUcb, MdhPomcpow, MdhPomcpowConfig, PomcpowConfig};
+use mdh_planner::{
+    FoRollout, MaxUcb, MdhPomcpow, MdhPomcpowConfig, PomcpowConfig, in_play_threshold,
+};
 use proptest::prelude::*;
 use rand::{Rng, RngExt};
 
@@ -20,11 +22,13 @@ const ACTIONS: [usize; 2] = [PROBE, WAIT];
 
 /// Hypothesis `i` has parameter `mu_i`. The state is the step count (terminal at `horizon`).
 /// `PROBE` (base reward 0) observes `mu + 0.3 N(0, 1)`, revealing the hypothesis; `WAIT` (base
-/// reward 1) observes `N(0, 1)` whatever the hypothesis.
+/// reward 1) observes `N(0, 1)` whatever the hypothesis. With `shared`, the model declares that
+/// its transition ignores the action (true here), so a node's actions share one bag.
 #[derive(Debug, Clone)]
 struct Toy {
     mu: f64,
     horizon: u32,
+    shared: bool,
 }
 
 fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
@@ -52,6 +56,9 @@ impl Pomdp for Toy {
     fn transition<R: Rng + ?Sized>(&self, s: &u32, _: &usize, _: &mut R) -> u32 {
         s + 1
     }
+    fn transition_ignores_action(&self) -> bool {
+        self.shared
+    }
     fn observation<R: Rng + ?Sized>(&self, _: &u32, a: &usize, _: &u32, rng: &mut R) -> f64 {
         if *a == PROBE {
             self.mu + 0.3 * normal(rng)
@@ -76,8 +83,16 @@ fn models(n: usize, horizon: u32) -> Vec<Toy> {
         .map(|i| Toy {
             mu: i as f64,
             horizon,
+            shared: false,
         })
         .collect()
+}
+
+/// [`models`] whose actions share bags when `shared`.
+fn sharing_models(n: usize, horizon: u32, shared: bool) -> Vec<Toy> {
+    let mut ms = models(n, horizon);
+    ms.iter_mut().for_each(|m| m.shared = shared);
+    ms
 }
 
 /// The exact belief: the state is known (the step count), `b_H` is given.
@@ -181,6 +196,7 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
     let min_ess = p.config().min_ess;
     let r = *p.hypothesis_reward();
     let rule = *r.rule();
+    let in_play = in_play_threshold(rule.eps());
     let gamma = 0.9;
     let nodes: Vec<_> = (0..p.observation_node_count())
         .map(|i| p.observation_node(i).unwrap())
@@ -216,13 +232,13 @@ fn check_tree(p: &Toyplanner, root: &Exact, n: usize) -> Vec<f64> {
         if node.gate {
             assert!(explained.is_some());
             assert!(
-                (0..n).all(|h| b[h] < IN_PLAY || node.ess[h] >= min_ess),
+                (0..n).all(|h| b[h] < in_play || node.ess[h] >= min_ess),
                 "node {i}"
             );
         } else {
             assert!(
                 explained.is_none()
-                    || (0..n).any(|h| b[h] >= IN_PLAY && node.ess[h] < min_ess)
+                    || (0..n).any(|h| b[h] >= in_play && node.ess[h] < min_ess)
                     || node
                         .particles
                         .iter()
@@ -297,6 +313,7 @@ proptest! {
         gate in 0.0f64..1.0,
         resolution in any::<bool>(),
         t0 in 0usize..4,
+        shared in any::<bool>(),
     ) {
         let kind = if resolution {
             HypothesisRewardKind::ResolutionTime
@@ -305,7 +322,7 @@ proptest! {
         };
         let cfg = MdhPomcpowConfig { min_ess: gate * bag as f64, ..config(300, k_obs, alpha_obs, bag) };
         let mut p = MdhPomcpow::new(
-            models(n, 50),
+            sharing_models(n, 50, shared),
             cfg,
             reward(kind, 7.0, 3),
             FoRollout(RandomPolicy),
@@ -611,7 +628,6 @@ fn plans_from_the_mdh_bmdp_joint_belief() {
 #[test]
 fn known_states_give_the_exact_posterior_in_every_node() {
     let n = 3;
-    let ms = models(n, 50);
     let (mut decided, mut waits, mut deep) = (0, 0, 0);
     for (seed, kind) in (0..4).flat_map(|s| {
         [
@@ -623,8 +639,9 @@ fn known_states_give_the_exact_posterior_in_every_node() {
             min_ess: 4.0,
             ..config(1500, 2.0, 0.3, 8)
         };
+        // Odd seeds share one bag among a node's actions.
         let mut p = MdhPomcpow::new(
-            ms.clone(),
+            sharing_models(n, 50, seed % 2 == 1),
             cfg,
             reward(kind, 10.0, 30),
             FoRollout(RandomPolicy),
@@ -644,7 +661,7 @@ fn known_states_give_the_exact_posterior_in_every_node() {
             let mut post: Vec<f64> = (0..n)
                 .map(|h| {
                     exact[parent][h]
-                        * ms[h]
+                        * p.models()[h]
                             .observation_log_likelihood(&s, &act, &(s + 1), o)
                             .exp()
                 })

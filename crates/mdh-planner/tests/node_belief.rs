@@ -22,9 +22,10 @@ const DRIFTS: [f64; 3] = [0.0, 0.6, 1.2];
 const EPS: f64 = 0.2;
 
 /// `x' = x + drift_h + N(0, Q_SD^2)`; `LOOK` observes `x' + N(0, R_SD^2)` (base reward 0),
-/// `WAIT` observes nothing (the constant 0, base reward 1).
+/// `WAIT` observes nothing (the constant 0, base reward 1). The second field declares that the
+/// transition ignores the action (true here), so a node's actions share one bag.
 #[derive(Debug, Clone)]
-struct Drift(f64);
+struct Drift(f64, bool);
 
 fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     rng.sample(StandardNormal)
@@ -48,6 +49,9 @@ impl Pomdp for Drift {
     }
     fn transition<R: Rng + ?Sized>(&self, s: &f64, _: &usize, rng: &mut R) -> f64 {
         s + self.0 + Q_SD * normal(rng)
+    }
+    fn transition_ignores_action(&self) -> bool {
+        self.1
     }
     fn observation<R: Rng + ?Sized>(&self, _: &f64, a: &usize, sp: &f64, rng: &mut R) -> f64 {
         if *a == LOOK {
@@ -131,7 +135,12 @@ struct Calibration {
     nodes: usize,
 }
 
-fn calibration(bag_size: usize, min_ess: f64, seeds: std::ops::Range<u64>) -> Calibration {
+fn calibration(
+    bag_size: usize,
+    min_ess: f64,
+    seeds: std::ops::Range<u64>,
+    shared: bool,
+) -> Calibration {
     let rule = DecisionRule::new(EPS, 100).unwrap();
     let reward = HypothesisReward::new(HypothesisRewardKind::NegativeEntropy, 5.0, rule).unwrap();
     let (mut false_dec, mut missed, mut decided, mut abs_err, mut count) = (0, 0, 0, 0.0, 0);
@@ -150,7 +159,7 @@ fn calibration(bag_size: usize, min_ess: f64, seeds: std::ops::Range<u64>) -> Ca
             min_ess,
             ..Default::default()
         };
-        let models = DRIFTS.iter().map(|d| Drift(*d)).collect();
+        let models = DRIFTS.iter().map(|d| Drift(*d, shared)).collect();
         let mut p = MdhPomcpow::new(models, config, reward, ConstantValue(0.0)).unwrap();
         let root = Prior {
             log_probs: vec![(1.0f64 / 3.0).ln(); 3],
@@ -204,13 +213,18 @@ fn calibration(bag_size: usize, min_ess: f64, seeds: std::ops::Range<u64>) -> Ca
 #[test]
 fn node_beliefs_are_calibrated_at_the_default_settings() {
     let d = MdhPomcpowConfig::default();
-    let c = calibration(d.bag_size, d.min_ess, 0..6);
-    println!("bag_size {}, min_ess {}: {c:?}", d.bag_size, d.min_ess);
-    assert!(c.nodes > 5000, "{c:?}");
-    assert!(c.exact_decided > 0.2 && c.exact_decided < 0.8, "{c:?}");
-    assert!(c.falsely_decided <= 0.05, "{c:?}");
-    assert!(c.missed <= 0.05, "{c:?}");
-    assert!(c.entropy_mae <= 0.05, "{c:?}");
+    for shared in [false, true] {
+        let c = calibration(d.bag_size, d.min_ess, 0..36, shared);
+        println!(
+            "bag_size {}, min_ess {}, shared bags {shared}: {c:?}",
+            d.bag_size, d.min_ess
+        );
+        assert!(c.nodes > 5000, "{c:?}");
+        assert!(c.exact_decided > 0.2 && c.exact_decided < 0.8, "{c:?}");
+        assert!(c.falsely_decided <= 0.05, "{c:?}");
+        assert!(c.missed <= 0.05, "{c:?}");
+        assert!(c.entropy_mae <= 0.05, "{c:?}");
+    }
 }
 
 /// The errors shrink as the bag grows (one particle per hypothesis, the small-sample estimator's
@@ -220,7 +234,7 @@ fn calibration_errors_shrink_as_the_bag_grows() {
     let min_ess = MdhPomcpowConfig::default().min_ess;
     let cs: Vec<Calibration> = [2, 8, 32, 128]
         .iter()
-        .map(|m| calibration(*m, min_ess.min(*m as f64), 0..4))
+        .map(|m| calibration(*m, min_ess.min(*m as f64), 0..4, false))
         .collect();
     for (m, c) in [2, 8, 32, 128].iter().zip(&cs) {
         println!("bag_size {m}: {c:?}");
@@ -235,3 +249,4 @@ fn calibration_errors_shrink_as_the_bag_grows() {
     assert!(cs[0].entropy_mae > 0.1, "{cs:?}");
     assert!(cs[3].entropy_mae < 0.03, "{cs:?}");
 }
+

@@ -4,7 +4,7 @@
 //! tree and by the filter, falsely decided and missed, and the mean absolute error of the
 //! negative entropy, split by whether the node's observation holds a measurement.
 //!
-//! `cargo run --release -p sda --example mdh_pomcpow_nodes -- [bag_size] [min_ess] [cpu_s]`: the
+//! `cargo run --release -p sda --example mdh_pomcpow_nodes -- [bag_size] [min_ess] [cpu_s] [seed]`: the
 //! search runs for `cpu_s` seconds of thread CPU time (default 0.5), so the query count it
 //! reaches measures the cost per query whatever the machine's load.
 
@@ -42,7 +42,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         min_ess,
         ..MdhPomcpowConfig::default()
     };
-    let mut rng = rng_from_seed(7);
+    let mut rng = rng_from_seed(arg(4, 7.0)? as u64);
     let b0 = bmdp.initial_belief(&mut rng)?;
     let planner = MdhPomcpow::from_bmdp(&bmdp, config, FoRollout(FixedPolicy(SdaAction::Nominal)))?;
     let mut p = planner.for_bmdp(&bmdp);

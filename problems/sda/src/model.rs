@@ -528,6 +528,19 @@ impl Sda {
         )
     }
 
+    /// Adds one step's white-acceleration process noise to `x` (nothing when its PSD is 0).
+    fn add_process_noise<R: Rng + ?Sized>(&self, x: &mut OrbitState, rng: &mut R) {
+        if self.params.process_noise_psd > 0.0 {
+            let (l11, l21, l22) = self.q_chol;
+            for i in 0..3 {
+                let n1: f64 = rng.sample(StandardNormal);
+                let n2: f64 = rng.sample(StandardNormal);
+                x[i] += l11 * n1;
+                x[i + 3] += l21 * n1 + l22 * n2;
+            }
+        }
+    }
+
     fn measurement_vector(&self, x: &OrbitState, t: usize, j: usize) -> RadarMeasurement {
         let m = self.topocentric(x, t, j);
         RadarMeasurement::new(m.range, m.azimuth, m.elevation)
@@ -561,18 +574,32 @@ impl Pomdp for Sda {
         Actions::Finite(&self.actions)
     }
 
+    /// Tasking decides which sensor looks at which object; the OOI's orbit is the same.
+    fn transition_ignores_action(&self) -> bool {
+        true
+    }
+
     fn transition<R: Rng + ?Sized>(&self, s: &SdaState, _a: &SdaAction, rng: &mut R) -> SdaState {
         let mut x = self.propagate_step(&s.x);
-        if self.params.process_noise_psd > 0.0 {
-            let (l11, l21, l22) = self.q_chol;
-            for i in 0..3 {
-                let n1: f64 = rng.sample(StandardNormal);
-                let n2: f64 = rng.sample(StandardNormal);
-                x[i] += l11 * n1;
-                x[i + 3] += l21 * n1 + l22 * n2;
-            }
-        }
+        self.add_process_noise(&mut x, rng);
         SdaState { x, t: s.t + 1 }
+    }
+
+    /// The batch's orbits integrated in lock-step (as [`GaussianModel::mean_transitions`], the
+    /// same bits as one [`propagate_step`](Sda::propagate_step) each), then each state's process
+    /// noise in the order `B` calls of [`transition`](Pomdp::transition) draw it: the same bits
+    /// as those calls.
+    fn transitions<R: Rng + ?Sized, const B: usize>(
+        &self,
+        s: [&SdaState; B],
+        a: &SdaAction,
+        rng: &mut R,
+    ) -> [SdaState; B] {
+        let mut next = GaussianModel::mean_transitions(self, s, a);
+        for n in &mut next {
+            self.add_process_noise(&mut n.x, rng);
+        }
+        next
     }
 
     fn observation<R: Rng + ?Sized>(

@@ -535,6 +535,40 @@ fn batched_mean_transitions_are_bit_identical_to_single_ones() {
     }
 }
 
+/// The batched noisy propagation (`Pomdp::transitions`, which MdhPomcpow's bags use) gives the
+/// bits and consumes the random stream of `B` calls of `transition` in order, for every
+/// hypothesis and every action (the transition ignores the action).
+#[test]
+fn batched_transitions_are_bit_identical_to_single_ones() {
+    let p = SdaParams::default();
+    for m in Sda::hypotheses(&p).unwrap() {
+        assert!(m.transition_ignores_action());
+        let mut rng = rng_from_seed(42);
+        let states: Vec<SdaState> = (0..8).map(|_| m.initial_state(&mut rng)).collect();
+        for a in [SdaAction::Nominal, SdaAction::Retask(1)] {
+            let refs: [&SdaState; 8] = std::array::from_fn(|i| &states[i]);
+            let (mut r1, mut r2) = (rng_from_seed(5), rng_from_seed(5));
+            let got = m.transitions(refs, &a, &mut r1);
+            let want: Vec<SdaState> = states
+                .iter()
+                .map(|s| m.transition(s, &a, &mut r2))
+                .collect();
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.t, w.t);
+                for j in 0..6 {
+                    assert_eq!(g.x[j].to_bits(), w.x[j].to_bits(), "{a:?} coordinate {j}");
+                }
+            }
+            use mdh_core::rand::RngExt;
+            assert_eq!(
+                r1.random::<u64>(),
+                r2.random::<u64>(),
+                "same draws consumed"
+            );
+        }
+    }
+}
+
 /// `Sda::topocentric` (Earth's rotation stored per step) gives the bits of the site's own
 /// `observe` at that step's time (rotation computed on the spot), at every step of the horizon
 /// and past it, for states off the nominal orbit.

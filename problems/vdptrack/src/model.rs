@@ -444,6 +444,11 @@ impl Pomdp for VdpTrack {
         Actions::Finite(&ACTIONS)
     }
 
+    /// The action points the sensor; the objects move the same whatever it does.
+    fn transition_ignores_action(&self) -> bool {
+        true
+    }
+
     fn transition<R: Rng + ?Sized>(&self, s: &VdpState, _a: &usize, rng: &mut R) -> VdpState {
         let per_substep = self.params.noise_rule == NoiseRule::PerSubstep;
         let mut pos = s.pos;
