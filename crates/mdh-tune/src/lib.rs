@@ -1,0 +1,318 @@
+//! Choosing the weight `w` of a hypothesis reward: for one reward kind, the `w` that maximises
+//! the mean base reward subject to the success rate in time being at least a target, found by an
+//! adaptive search within a run budget, with intervals that say how sure the choice is.
+//!
+//! The crate knows nothing of problems, planners or configs: runs come from an [`Evaluator`],
+//! which maps a [`Trial`] (a candidate weight and a run index) to one run's [`RunOutcome`] (success
+//! in time, discounted base reward). An evaluator must be deterministic per trial (the same
+//! weight and run index give the same outcome), so a tune is a pure function of its settings and
+//! its evaluator: interrupted and started again over a store of finished runs, it asks for the same
+//! trials in the same order, and the stored ones cost nothing.
+//!
+//! The search ([`tune`]) works on a fixed log-spaced grid of candidate weights
+//! ([`TuneSettings::grid`]). It starts with a few runs at weights spread over the range, then
+//! repeatedly fits
+//!
+//! * the success in time against `ln w` by a logistic regression on a polynomial in `ln w`
+//!   (degree 1, i.e. monotone, unless the data call for a higher degree by a likelihood-ratio
+//!   criterion: monotonicity is checked, never assumed; [`SuccessModel`]), and
+//! * the base reward against `ln w` by least squares on a polynomial of degree 0 to 2
+//!   ([`BaseModel`]),
+//!
+//! takes as the candidate the grid weight of best fitted base reward among those whose fitted
+//! success reaches the target, and spends its next batch of runs on the weight whose side of the
+//! target is least certain among the candidate and the weights that would beat it if they were
+//! feasible. It stops when none of them is uncertain at the chosen confidence, or when the budget
+//! is spent. Its decisions depend only on the outcomes of the trials, never on the order in which
+//! an evaluator finishes them ([`Evaluator::evaluate_batch`] returns the outcomes in trial order).
+//!
+//! [`TuneReport`] gathers the tunes of several reward kinds, recommends one, and is written as
+//! `tune.md`, `tune.json` and one SVG plot per kind by [`write_report`].
+
+mod model;
+mod plot;
+mod report;
+mod search;
+pub mod synthetic;
+
+pub use model::{BaseModel, Interval, SuccessModel};
+pub use plot::tune_plot;
+pub use report::{
+    Choice, CurvePoint, KindTune, Outcome, Recommendation, RunRow, StopReason, TriedWeight,
+    TuneReport, write_report,
+};
+pub use search::tune;
+
+use serde::{Deserialize, Serialize};
+
+/// One run to make: the candidate weight (its index on the grid and its value) and the run
+/// index at that weight (0, 1, 2, ... in the order the tuner asks for them).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    /// Index of the weight on [`TuneSettings::grid`].
+    pub point: usize,
+    /// The weight `w`.
+    pub weight: f64,
+    /// Run index at this weight.
+    pub run: usize,
+}
+
+/// What one run produced, as far as the tuner cares.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunOutcome {
+    /// A correct decision by the deadline `tau`.
+    pub success_in_time: bool,
+    /// The run's discounted base reward (must be finite).
+    pub base_reward: f64,
+}
+
+/// The source of runs. It must be deterministic per trial: the same `(point, weight, run)` give
+/// the same outcome whenever and in whatever order they are asked for (an experiment derives the
+/// run's seed from the point and the run index).
+pub trait Evaluator {
+    /// The evaluator's error (a failed run).
+    type Error: std::error::Error + Send + Sync + 'static;
+
+    /// Makes one run.
+    fn evaluate(&mut self, trial: Trial) -> Result<RunOutcome, Self::Error>;
+
+    /// Makes a batch of runs and returns their outcomes in the order of `trials` (the default
+    /// makes them one after the other). An override may run them in parallel and finish them in
+    /// any order, as long as outcome `i` is trial `i`'s.
+    fn evaluate_batch(&mut self, trials: &[Trial]) -> Result<Vec<RunOutcome>, Self::Error> {
+        trials.iter().map(|t| self.evaluate(*t)).collect()
+    }
+}
+
+/// What a tune is asked to do and with how many runs. [`TuneSettings::new`] fills in the
+/// defaults; every field is checked by [`TuneSettings::validate`] before a run is made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TuneSettings {
+    /// The success rate in time to reach, in (0, 1).
+    pub target: f64,
+    /// The smallest candidate weight (> 0: the grid is logarithmic).
+    pub min_weight: f64,
+    /// The largest candidate weight (> `min_weight`).
+    pub max_weight: f64,
+    /// Runs the tune may make per reward kind (default 120, the paper's grid of 6 weights x 20
+    /// runs).
+    pub budget: usize,
+    /// Candidate weights, log-spaced from `min_weight` to `max_weight` (default 25, at least 3).
+    pub grid_points: usize,
+    /// Weights of the opening design, spread evenly over the grid (default 5, at least 3).
+    pub initial_weights: usize,
+    /// Runs at each weight of the opening design (default 8).
+    pub initial_runs: usize,
+    /// Runs per later batch, all at one weight (default 8).
+    pub batch_runs: usize,
+    /// The normal quantile of the intervals and of the stopping rule (default 1.645: 90 %
+    /// two-sided intervals; a weight is feasible with 95 % confidence when its lower bound
+    /// reaches the target).
+    pub z: f64,
+    /// The highest polynomial degree in `ln w` the success model may take (default 3, at least
+    /// 1).
+    pub max_degree: usize,
+}
+
+impl TuneSettings {
+    /// Settings with the defaults for a target and a weight range.
+    pub fn new(target: f64, min_weight: f64, max_weight: f64) -> Self {
+        Self {
+            target,
+            min_weight,
+            max_weight,
+            budget: 120,
+            grid_points: 25,
+            initial_weights: 5,
+            initial_runs: 8,
+            batch_runs: 8,
+            z: 1.645,
+            max_degree: 3,
+        }
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), TuneError> {
+        let bad = |field: &'static str, value: String, reason: &str| {
+            Err(TuneError::Setting {
+                field,
+                value,
+                reason: reason.to_string(),
+            })
+        };
+        if !(self.target > 0.0 && self.target < 1.0) {
+            return bad(
+                "target",
+                self.target.to_string(),
+                "must be a success rate strictly between 0 and 1",
+            );
+        }
+        if !(self.min_weight.is_finite() && self.min_weight > 0.0) {
+            return bad(
+                "min_weight",
+                self.min_weight.to_string(),
+                "must be a finite weight above 0 (the candidate weights are log-spaced)",
+            );
+        }
+        if !self.max_weight.is_finite() {
+            return bad(
+                "max_weight",
+                self.max_weight.to_string(),
+                "must be finite",
+            );
+        }
+        if self.max_weight <= self.min_weight {
+            return Err(TuneError::EmptyWeightRange {
+                min: self.min_weight,
+                max: self.max_weight,
+            });
+        }
+        if self.grid_points < 3 {
+            return bad(
+                "grid_points",
+                self.grid_points.to_string(),
+                "must be at least 3",
+            );
+        }
+        if !(3..=self.grid_points).contains(&self.initial_weights) {
+            return bad(
+                "initial_weights",
+                self.initial_weights.to_string(),
+                &format!("must be from 3 to grid_points ({})", self.grid_points),
+            );
+        }
+        if self.initial_runs == 0 {
+            return bad("initial_runs", "0".into(), "must be at least 1");
+        }
+        if self.batch_runs == 0 {
+            return bad("batch_runs", "0".into(), "must be at least 1");
+        }
+        let opening = self.initial_weights * self.initial_runs;
+        if self.budget < opening {
+            return bad(
+                "budget",
+                self.budget.to_string(),
+                &format!(
+                    "must cover the opening design: initial_weights x initial_runs = {opening} runs"
+                ),
+            );
+        }
+        if !(self.z.is_finite() && self.z > 0.0) {
+            return bad("z", self.z.to_string(), "must be a finite quantile above 0");
+        }
+        if self.max_degree == 0 {
+            return bad("max_degree", "0".into(), "must be at least 1");
+        }
+        Ok(())
+    }
+
+    /// The candidate weights: `grid_points` values log-spaced from `min_weight` to `max_weight`
+    /// (both ends exact).
+    pub fn grid(&self) -> Vec<f64> {
+        let n = self.grid_points;
+        let (a, b) = (self.min_weight.ln(), self.max_weight.ln());
+        (0..n)
+            .map(|i| match i {
+                0 => self.min_weight,
+                i if i + 1 == n => self.max_weight,
+                i => (a + (b - a) * i as f64 / (n - 1) as f64).exp(),
+            })
+            .collect()
+    }
+
+    /// The grid indices of the opening design: `initial_weights` indices spread evenly from the
+    /// first to the last.
+    pub fn initial_points(&self) -> Vec<usize> {
+        let (k, n) = (self.initial_weights, self.grid_points);
+        let mut v: Vec<usize> = (0..k)
+            .map(|i| ((i * (n - 1)) as f64 / (k - 1) as f64).round() as usize)
+            .collect();
+        v.dedup();
+        v
+    }
+}
+
+/// Why a tune could not be made or did not reach its target.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    /// A setting is out of its range.
+    #[error("invalid {field} = {value}: {reason}")]
+    Setting {
+        /// The setting's name (as the CLI's option without dashes).
+        field: &'static str,
+        /// The offending value.
+        value: String,
+        /// What is allowed.
+        reason: String,
+    },
+    /// The weight range holds no weight to choose from.
+    #[error(
+        "the weight range is empty: min_weight = {min} is not below max_weight = {max} (give a \
+         range of candidate weights, smallest first)"
+    )]
+    EmptyWeightRange {
+        /// The smallest weight asked for.
+        min: f64,
+        /// The largest weight asked for.
+        max: f64,
+    },
+    /// The evaluator failed on a run.
+    #[error("run {run} at w = {weight} failed: {source}")]
+    Evaluator {
+        /// The run's weight.
+        weight: f64,
+        /// The run's index at that weight.
+        run: usize,
+        /// The evaluator's error.
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The evaluator returned something the tuner cannot use.
+    #[error("the evaluator's answer for run {run} at w = {weight} is unusable: {reason}")]
+    BadOutcome {
+        /// The run's weight.
+        weight: f64,
+        /// The run's index at that weight.
+        run: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No candidate weight reached the target within the budget.
+    #[error(
+        "{kind}: no weight in [{min}, {max}] reaches success in time >= {target} within the \
+         budget of {budget} runs; the best found is w = {best_weight} with success in time \
+         {best_success:.3} (interval {best_low:.3} to {best_high:.3}) by the fit, {best_hits} of \
+         {best_runs} runs there (raise the budget or the weight range, or lower the target)"
+    )]
+    TargetNotReached {
+        /// The reward kind.
+        kind: String,
+        /// The target success rate.
+        target: f64,
+        /// The smallest weight tried.
+        min: f64,
+        /// The largest weight tried.
+        max: f64,
+        /// The runs spent.
+        budget: usize,
+        /// The weight of the highest fitted success.
+        best_weight: f64,
+        /// Its fitted success.
+        best_success: f64,
+        /// The lower end of its interval.
+        best_low: f64,
+        /// The upper end of its interval.
+        best_high: f64,
+        /// Successful runs at that weight.
+        best_hits: usize,
+        /// Runs made at that weight.
+        best_runs: usize,
+    },
+    /// Writing a report file failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
