@@ -97,7 +97,7 @@ pub struct TuneSettings {
     /// Runs the tune may make per reward kind (default 120, the paper's grid of 6 weights x 20
     /// runs).
     pub budget: usize,
-    /// Candidate weights, log-spaced from `min_weight` to `max_weight` (default 25, at least 3).
+    /// Candidate weights, log-spaced from `min_weight` to `max_weight` (default 49, at least 3).
     pub grid_points: usize,
     /// Weights of the opening design, spread evenly over the grid (default 5, at least 3).
     pub initial_weights: usize,
@@ -122,7 +122,7 @@ impl TuneSettings {
             min_weight,
             max_weight,
             budget: 120,
-            grid_points: 25,
+            grid_points: 49,
             initial_weights: 5,
             initial_runs: 8,
             batch_runs: 8,

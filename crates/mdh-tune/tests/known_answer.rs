@@ -57,3 +57,111 @@ fn summary(errs: &[f64]) -> String {
         errs.iter().filter(|e| e.is_nan()).count()
     )
 }
+
+/// The stated tolerance: the chosen w within a factor 1.5 of the true optimum
+/// (`|ln(w / w*)| <= ln 1.5`), about one step of the paper's grid (100, 150, 200, 300).
+const TOLERANCE: f64 = 0.405_465_108_108_164_4;
+
+/// The fraction of `errs` within [`TOLERANCE`] (a NaN, target not reached, is outside).
+fn within(errs: &[f64], tol: f64) -> f64 {
+    errs.iter().filter(|e| e.abs() <= tol).count() as f64 / errs.len() as f64
+}
+
+/// The base reward of every known-answer test: decreasing in w (a run pays for information with
+/// base reward), so the optimum is the smallest w whose success reaches the target.
+fn base(w: f64) -> f64 {
+    50.0 - 4.0 * w.ln()
+}
+
+/// Success logistic in ln w, `sigmoid(2.5 (ln w - ln 10))`, target 0.85: the optimum is
+/// `w* = 10 exp(logit(0.85) / 2.5) = 20.01`. Over 100 seeds, with the default settings (budget
+/// 120 runs) on [1, 1000], the tuner's w is within a factor 1.5 of w* in at least 90 % of seeds,
+/// every tune stays within its budget, and every tune reaches the target.
+#[test]
+fn logistic_success_known_optimum_within_tolerance() {
+    let s = TuneSettings::new(0.85, 1.0, 1000.0);
+    let p = |w: f64| sigmoid(2.5 * (w.ln() - 10f64.ln()));
+    let opt = threshold(&p, 0.85, 1.0, 1000.0);
+    assert!((opt - 10.0 * (logit(0.85) / 2.5).exp()).abs() < 1e-9);
+    let (errs, _) = sweep(p, base, &s, opt, 100);
+    let rate = within(&errs, TOLERANCE);
+    eprintln!(
+        "logistic: w* = {opt:.2}; within a factor 1.5 in {:.0} % of seeds, within 1.25 in {:.0} %; {}",
+        100.0 * rate,
+        100.0 * within(&errs, 1.25f64.ln()),
+        summary(&errs)
+    );
+    assert!(rate >= 0.9, "{rate}");
+    assert!(errs.iter().all(|e| e.is_finite()));
+}
+
+fn logit(p: f64) -> f64 {
+    (p / (1.0 - p)).ln()
+}
+
+/// A success curve that rises and falls (0.97 sigmoid(3 ln(w/8)) (1 - sigmoid(3 ln(w/300))):
+/// feasible for target 0.85 only between about 15 and 160, 0.03 at w = 1000). What is checked,
+/// over 100 seeds with the default settings: (a) the final success model is reported
+/// non-monotone (degree >= 2, the fitted curve falls somewhere over the range) in at least 90 %
+/// of seeds; (b) the chosen w is within a factor 1.5 of the true optimum, the lower edge of the
+/// feasible band (`w* = 15.4`), in at least 90 %. And, so that the check is known to matter: the
+/// same tuner restricted to a monotone model (`max_degree = 1`) is within the tolerance in at
+/// most 10 % of seeds (a monotone logistic through a rise and a fall does not reach 0.85).
+#[test]
+fn non_monotone_success_is_not_mistaken_for_monotone() {
+    let s = TuneSettings::new(0.85, 1.0, 1000.0);
+    let p = |w: f64| {
+        0.97 * sigmoid(3.0 * (w / 8.0).ln()) * (1.0 - sigmoid(3.0 * (w / 300.0).ln()))
+    };
+    let opt = threshold(&p, 0.85, 1.0, 50.0);
+    assert!(p(1000.0) < 0.05 && p(100.0) > 0.85 && p(200.0) < 0.85);
+    let (errs, shapes) = sweep(p, base, &s, opt, 100);
+    let non_monotone =
+        shapes.iter().filter(|s| *s == "non-monotone").count() as f64 / shapes.len() as f64;
+    let rate = within(&errs, TOLERANCE);
+    let mut monotone_only = s.clone();
+    monotone_only.max_degree = 1;
+    let (errs1, shapes1) = sweep(p, base, &monotone_only, opt, 100);
+    let rate1 = within(&errs1, TOLERANCE);
+    eprintln!(
+        "bump: w* = {opt:.2}; reported non-monotone in {:.0} % of seeds; within a factor 1.5 in \
+         {:.0} % ({}); monotone-only model: within in {:.0} % ({})",
+        100.0 * non_monotone,
+        100.0 * rate,
+        summary(&errs),
+        100.0 * rate1,
+        summary(&errs1)
+    );
+    assert!(non_monotone >= 0.9, "{non_monotone}");
+    assert!(rate >= 0.9, "{rate}");
+    assert!(shapes1.iter().all(|s| s != "non-monotone"));
+    assert!(rate1 <= 0.1, "{rate1}");
+}
+
+/// A success curve with a floor and a plateau, as the stored SDA sweep has (about 0.3 without
+/// the hypothesis reward, about 0.9 from w = 25 up): `0.3 + 0.65 sigmoid(2 ln(w / 12))`, 0.85 at
+/// `w* = 28.1`, at most 0.95. The logistic model is then only an approximation, and the
+/// target is 0.1 below the plateau, so the boundary is shallow. What is checked over 100 seeds:
+/// the true success at the chosen w is at least `target - 0.05` in at least 90 % of seeds (the
+/// choice errs on the safe side), and the chosen w is within a factor 2.5 of w* in at least
+/// 90 % (a looser tolerance than for the exact logistic: the curve is flat above w*).
+#[test]
+fn plateau_success_is_met_within_tolerance() {
+    let s = TuneSettings::new(0.85, 1.0, 1000.0);
+    let p = |w: f64| 0.3 + 0.65 * sigmoid(2.0 * (w / 12.0).ln());
+    let opt = threshold(&p, 0.85, 1.0, 1000.0);
+    let (errs, _) = sweep(p, base, &s, opt, 100);
+    let met = errs.iter().filter(|e| p(opt * e.exp()) >= 0.80).count() as f64 / 100.0;
+    let rate = within(&errs, 2.5f64.ln());
+    eprintln!(
+        "plateau: w* = {opt:.2}; true success >= 0.80 at the chosen w in {:.0} % of seeds; \
+         within a factor 2.5 in {:.0} %, 2 in {:.0} %, 1.5 in {:.0} %; {}",
+        100.0 * met,
+        100.0 * rate,
+        100.0 * within(&errs, 2f64.ln()),
+        100.0 * within(&errs, TOLERANCE),
+        summary(&errs)
+    );
+    assert!(met >= 0.9, "{met}");
+    assert!(rate >= 0.9, "{rate}");
+}
