@@ -76,11 +76,21 @@ pub trait Evaluator {
     /// Makes one run.
     fn evaluate(&mut self, trial: Trial) -> Result<RunOutcome, Self::Error>;
 
-    /// Makes a batch of runs and returns their outcomes in the order of `trials` (the default
-    /// makes them one after the other). An override may run them in parallel and finish them in
-    /// any order, as long as outcome `i` is trial `i`'s.
-    fn evaluate_batch(&mut self, trials: &[Trial]) -> Result<Vec<RunOutcome>, Self::Error> {
-        trials.iter().map(|t| self.evaluate(*t)).collect()
+    /// Makes a batch of runs and returns one result per trial, in the order of `trials` (the
+    /// default makes them one after the other and stops after the first error). An override
+    /// may run them in parallel and finish them in any order, as long as result `i` is trial
+    /// `i`'s; it may stop early after an error (the results then end with that error).
+    fn evaluate_batch(&mut self, trials: &[Trial]) -> Vec<Result<RunOutcome, Self::Error>> {
+        let mut out = Vec::with_capacity(trials.len());
+        for t in trials {
+            let r = self.evaluate(*t);
+            let failed = r.is_err();
+            out.push(r);
+            if failed {
+                break;
+            }
+        }
+        out
     }
 }
 
@@ -278,10 +288,10 @@ pub enum TuneError {
     },
     /// No candidate weight reached the target within the budget.
     #[error(
-        "{kind}: no weight in [{min}, {max}] reaches success in time >= {target} within the \
-         budget of {budget} runs; the best found is w = {best_weight} with success in time \
-         {best_success:.3} (interval {best_low:.3} to {best_high:.3}) by the fit, {best_hits} of \
-         {best_runs} runs there (raise the budget or the weight range, or lower the target)"
+        "{kind}: no weight in [{min}, {max}] reaches success in time >= {target} after \
+         {runs_used} runs (budget {budget}); the best found is w = {best_weight} with success in \
+         time {best_success:.3} (interval {best_low:.3} to {best_high:.3}) by the fit, {best_hits} \
+         of {best_runs} runs there (widen the weight range, raise the budget or lower the target)"
     )]
     TargetNotReached {
         /// The reward kind.
@@ -292,7 +302,9 @@ pub enum TuneError {
         min: f64,
         /// The largest weight tried.
         max: f64,
-        /// The runs spent.
+        /// The runs made.
+        runs_used: usize,
+        /// The budget.
         budget: usize,
         /// The weight of the highest fitted success.
         best_weight: f64,

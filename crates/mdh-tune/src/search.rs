@@ -16,8 +16,8 @@ impl Runs {
         self.order.len()
     }
 
-    /// Asks the evaluator for `count` more runs at `point` (run indices continuing from those
-    /// made there) and records them in trial order.
+    /// Asks the evaluator for the runs of `batch`, `(point, count)`: `count` more runs at each
+    /// `point` (run indices continuing from those made there), and records them in trial order.
     fn make<E: Evaluator>(
         &mut self,
         eval: &mut E,
@@ -34,26 +34,28 @@ impl Runs {
         if trials.is_empty() {
             return Ok(());
         }
-        let first = trials[0];
-        let got = eval
-            .evaluate_batch(&trials)
-            .map_err(|e| TuneError::Evaluator {
-                weight: first.weight,
-                run: first.run,
+        let got = eval.evaluate_batch(&trials);
+        let mut outcomes = Vec::with_capacity(trials.len());
+        for (t, r) in trials.iter().zip(got) {
+            outcomes.push(r.map_err(|e| TuneError::Evaluator {
+                weight: t.weight,
+                run: t.run,
                 source: Box::new(e),
-            })?;
-        if got.len() != trials.len() {
+            })?);
+        }
+        if outcomes.len() != trials.len() {
+            let t = trials[outcomes.len()];
             return Err(TuneError::BadOutcome {
-                weight: first.weight,
-                run: first.run,
+                weight: t.weight,
+                run: t.run,
                 reason: format!(
-                    "a batch of {} trials came back with {} outcomes",
+                    "a batch of {} trials came back with {} results, without an error",
                     trials.len(),
-                    got.len()
+                    outcomes.len()
                 ),
             });
         }
-        for (t, o) in trials.iter().zip(got) {
+        for (t, o) in trials.iter().zip(outcomes) {
             if !o.base_reward.is_finite() {
                 return Err(TuneError::BadOutcome {
                     weight: t.weight,
