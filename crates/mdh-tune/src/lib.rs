@@ -28,6 +28,33 @@
 //!
 //! [`TuneReport`] gathers the tunes of several reward kinds, recommends one, and is written as
 //! `tune.md`, `tune.json` and one SVG plot per kind by [`write_report`].
+//!
+//! ```
+//! use mdh_tune::{Evaluator, RunOutcome, Trial, TuneReport, TuneSettings, tune};
+//!
+//! /// A stand-in for a problem's runs: success rises with w, the base reward falls.
+//! struct MyRuns;
+//! impl Evaluator for MyRuns {
+//!     type Error = std::convert::Infallible;
+//!     fn evaluate(&mut self, t: Trial) -> Result<RunOutcome, Self::Error> {
+//!         // Deterministic per (weight, run): a run's seed would come from t.point and t.run.
+//!         let u = ((t.run * 7919 + t.point * 104_729) % 1000) as f64 / 1000.0;
+//!         Ok(RunOutcome {
+//!             success_in_time: u < t.weight / (t.weight + 5.0),
+//!             base_reward: 10.0 - t.weight.ln(),
+//!         })
+//!     }
+//! }
+//!
+//! let settings = TuneSettings::new(0.85, 1.0, 300.0);
+//! let kind = tune("resolution_time", &settings, &mut MyRuns)?;
+//! assert!(kind.runs_used <= settings.budget);
+//! let choice = kind.chosen()?.clone(); // an error naming the best found if no w reaches 0.85
+//! assert!(choice.success.estimate >= 0.85);
+//! let report = TuneReport::new("my problem", vec![kind]);
+//! assert_eq!(report.recommendation.unwrap().weight, choice.weight);
+//! # Ok::<(), mdh_tune::TuneError>(())
+//! ```
 
 mod model;
 mod plot;
@@ -165,11 +192,7 @@ impl TuneSettings {
             );
         }
         if !self.max_weight.is_finite() {
-            return bad(
-                "max_weight",
-                self.max_weight.to_string(),
-                "must be finite",
-            );
+            return bad("max_weight", self.max_weight.to_string(), "must be finite");
         }
         if self.max_weight <= self.min_weight {
             return Err(TuneError::EmptyWeightRange {

@@ -152,7 +152,11 @@ pub(crate) fn normal_cdf(z: f64) -> f64 {
                             + t * (-1.135_203_98
                                 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
     let erfc = t * poly.exp();
-    if z >= 0.0 { 1.0 - 0.5 * erfc } else { 0.5 * erfc }
+    if z >= 0.0 {
+        1.0 - 0.5 * erfc
+    } else {
+        0.5 * erfc
+    }
 }
 
 /// Runs and successes at one weight, on the standardised axis.
@@ -487,7 +491,10 @@ mod tests {
             .collect();
         let grid: Vec<f64> = (0..9).map(|i| -1.0 + 0.25 * i as f64).collect();
         let m = SuccessModel::fit(&data, 3, &grid).unwrap();
-        assert!(m.degree >= 2 && !m.monotone && m.shape == "non-monotone", "{m:?}");
+        assert!(
+            m.degree >= 2 && !m.monotone && m.shape == "non-monotone",
+            "{m:?}"
+        );
     }
 
     /// Separated data (all fail below, all succeed above) give a finite fit.

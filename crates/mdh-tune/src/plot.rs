@@ -170,7 +170,9 @@ fn value_ticks(lo: f64, hi: f64) -> Vec<f64> {
         .unwrap_or(10.0 * mag);
     let first = (lo / step).ceil() as i64;
     let last = (hi / step + 1e-9).floor() as i64;
-    (first..=last.min(first + 12)).map(|k| k as f64 * step).collect()
+    (first..=last.min(first + 12))
+        .map(|k| k as f64 * step)
+        .collect()
 }
 
 fn fmt_value(v: f64) -> String {
@@ -240,7 +242,14 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
     );
     for t in &k.tried {
         let n = t.runs.to_string();
-        top.marker(&mut svg, t.weight, t.success_rate(), t.success_se(), RED, &n);
+        top.marker(
+            &mut svg,
+            t.weight,
+            t.success_rate(),
+            t.success_se(),
+            RED,
+            &n,
+        );
         bottom.marker(
             &mut svg,
             t.weight,
@@ -301,6 +310,9 @@ mod tests {
             vec![1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0]
         );
         assert_eq!(weight_ticks((3.0, 4.0)), vec![3.0, 4.0]);
-        assert_eq!(value_ticks(0.0, 1.0), vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]);
+        assert_eq!(
+            value_ticks(0.0, 1.0),
+            vec![0.0, 0.2, 0.4, 0.6000000000000001, 0.8, 1.0]
+        );
     }
 }

@@ -188,7 +188,11 @@ impl TuneReport {
             .iter()
             .filter_map(|k| k.chosen().ok().map(|c| (k, c)))
             .collect();
-        reached.sort_by(|a, b| b.1.base_reward.estimate.total_cmp(&a.1.base_reward.estimate));
+        reached.sort_by(|a, b| {
+            b.1.base_reward
+                .estimate
+                .total_cmp(&a.1.base_reward.estimate)
+        });
         let recommendation = reached.first().map(|(k, c)| {
             let reason = match reached.get(1) {
                 None if kinds.len() == 1 => "the only kind tuned".to_string(),

@@ -150,11 +150,7 @@ impl Fit {
     /// The grid point of highest fitted success (ties: the smaller weight).
     fn most_successful(&self) -> usize {
         (0..self.curve.len())
-            .max_by(|&a, &b| {
-                self.margin[a]
-                    .total_cmp(&self.margin[b])
-                    .then(b.cmp(&a))
-            })
+            .max_by(|&a, &b| self.margin[a].total_cmp(&self.margin[b]).then(b.cmp(&a)))
             .unwrap_or(0)
     }
 
@@ -227,7 +223,12 @@ pub fn tune<E: Evaluator>(
         let next = undecided
             .iter()
             .copied()
-            .min_by(|&a, &b| f.margin[a].abs().total_cmp(&f.margin[b].abs()).then(a.cmp(&b)))
+            .min_by(|&a, &b| {
+                f.margin[a]
+                    .abs()
+                    .total_cmp(&f.margin[b].abs())
+                    .then(a.cmp(&b))
+            })
             .unwrap_or(undecided[0]);
         runs.make(eval, &[(next, settings.batch_runs.min(left))])?;
     };
@@ -239,7 +240,9 @@ pub fn tune<E: Evaluator>(
             weight: runs.grid[point],
             success: c.success,
             base_reward: c.base_reward,
-            p_reaches_target: f.success.p_reaches(axis.x(runs.grid[point]), settings.target),
+            p_reaches_target: f
+                .success
+                .p_reaches(axis.x(runs.grid[point]), settings.target),
             runs: o.len(),
             successes: o.iter().filter(|r| r.success_in_time).count(),
             base_reward_mean: if o.is_empty() {

@@ -26,7 +26,10 @@ fn settings() -> TuneSettings {
 fn setting_error(s: &TuneSettings) -> String {
     let mut e = Synthetic::new(curve, base, 4.0, 1);
     let err = tune("resolution_time", s, &mut e).unwrap_err();
-    assert_eq!(e.evaluations, 0, "no run is made before the settings are checked");
+    assert_eq!(
+        e.evaluations, 0,
+        "no run is made before the settings are checked"
+    );
     err.to_string()
 }
 
@@ -194,7 +197,7 @@ fn evaluator_failures_name_the_run() {
                 Err(std::io::Error::other("disk full"))
             } else {
                 Ok(RunOutcome {
-                    success_in_time: t.run % 2 == 0,
+                    success_in_time: t.run.is_multiple_of(2),
                     base_reward: 1.0,
                 })
             }
@@ -348,7 +351,10 @@ fn the_report_recommends_and_is_written() {
     let back: TuneReport =
         serde_json::from_str(&std::fs::read_to_string(dir.join("tune.json")).unwrap()).unwrap();
     assert_eq!(back.kinds.len(), 2);
-    assert_eq!(back.recommendation.as_ref().unwrap().kind, "resolution_time");
+    assert_eq!(
+        back.recommendation.as_ref().unwrap().kind,
+        "resolution_time"
+    );
     // (serde_json reads a float back to within an ulp, so compare what is not a float.)
     let counts = |r: &TuneReport| -> Vec<(usize, usize, usize)> {
         r.kinds[1]
@@ -360,7 +366,10 @@ fn the_report_recommends_and_is_written() {
     assert_eq!(counts(&back), counts(&report));
     assert_eq!(back.kinds[1].order, report.kinds[1].order);
     let md = std::fs::read_to_string(dir.join("tune.md")).unwrap();
-    assert!(md.contains("**Recommended:** resolution_time with w = "), "{md}");
+    assert!(
+        md.contains("**Recommended:** resolution_time with w = "),
+        "{md}"
+    );
     let svg = std::fs::read_to_string(dir.join("tune-entropy.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"));
     assert!(svg.contains(&format!(

@@ -110,9 +110,7 @@ fn logit(p: f64) -> f64 {
 #[test]
 fn non_monotone_success_is_not_mistaken_for_monotone() {
     let s = TuneSettings::new(0.85, 1.0, 1000.0);
-    let p = |w: f64| {
-        0.97 * sigmoid(3.0 * (w / 8.0).ln()) * (1.0 - sigmoid(3.0 * (w / 300.0).ln()))
-    };
+    let p = |w: f64| 0.97 * sigmoid(3.0 * (w / 8.0).ln()) * (1.0 - sigmoid(3.0 * (w / 300.0).ln()));
     let opt = threshold(&p, 0.85, 1.0, 50.0);
     assert!(p(1000.0) < 0.05 && p(100.0) > 0.85 && p(200.0) < 0.85);
     let (errs, shapes) = sweep(p, base, &s, opt, 100);
