@@ -56,12 +56,14 @@
 //! # Ok::<(), mdh_tune::TuneError>(())
 //! ```
 
+mod check;
 mod model;
 mod plot;
 mod report;
 mod search;
 pub mod synthetic;
 
+pub use check::{GridChoice, Validation, grid_choice, validate};
 pub use model::{BaseModel, Interval, SuccessModel};
 pub use plot::tune_plot;
 pub use report::{

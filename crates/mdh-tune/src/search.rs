@@ -34,40 +34,50 @@ impl Runs {
         if trials.is_empty() {
             return Ok(());
         }
-        let got = eval.evaluate_batch(&trials);
-        let mut outcomes = Vec::with_capacity(trials.len());
-        for (t, r) in trials.iter().zip(got) {
-            outcomes.push(r.map_err(|e| TuneError::Evaluator {
-                weight: t.weight,
-                run: t.run,
-                source: Box::new(e),
-            })?);
-        }
-        if outcomes.len() != trials.len() {
-            let t = trials[outcomes.len()];
-            return Err(TuneError::BadOutcome {
-                weight: t.weight,
-                run: t.run,
-                reason: format!(
-                    "a batch of {} trials came back with {} results, without an error",
-                    trials.len(),
-                    outcomes.len()
-                ),
-            });
-        }
+        let outcomes = checked_batch(eval, &trials)?;
         for (t, o) in trials.iter().zip(outcomes) {
-            if !o.base_reward.is_finite() {
-                return Err(TuneError::BadOutcome {
-                    weight: t.weight,
-                    run: t.run,
-                    reason: format!("base_reward = {} is not finite", o.base_reward),
-                });
-            }
             self.outcomes[t.point].push(o);
             self.order.push((t.point, t.run));
         }
         Ok(())
     }
+}
+
+/// The outcomes of `trials` from `eval`, in trial order: an error names the first failed trial,
+/// a missing or non-finite answer is refused.
+pub(crate) fn checked_batch<E: Evaluator>(
+    eval: &mut E,
+    trials: &[Trial],
+) -> Result<Vec<RunOutcome>, TuneError> {
+    let got = eval.evaluate_batch(trials);
+    let mut outcomes = Vec::with_capacity(trials.len());
+    for (t, r) in trials.iter().zip(got) {
+        let o = r.map_err(|e| TuneError::Evaluator {
+            weight: t.weight,
+            run: t.run,
+            source: Box::new(e),
+        })?;
+        if !o.base_reward.is_finite() {
+            return Err(TuneError::BadOutcome {
+                weight: t.weight,
+                run: t.run,
+                reason: format!("base_reward = {} is not finite", o.base_reward),
+            });
+        }
+        outcomes.push(o);
+    }
+    if let Some(t) = trials.get(outcomes.len()) {
+        return Err(TuneError::BadOutcome {
+            weight: t.weight,
+            run: t.run,
+            reason: format!(
+                "a batch of {} trials came back with {} results, without an error",
+                trials.len(),
+                outcomes.len()
+            ),
+        });
+    }
+    Ok(outcomes)
 }
 
 /// One fit of both models and what it says about every grid point.

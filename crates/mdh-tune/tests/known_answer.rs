@@ -163,3 +163,54 @@ fn plateau_success_is_met_within_tolerance() {
     assert!(met >= 0.9, "{met}");
     assert!(rate >= 0.9, "{rate}");
 }
+
+/// The issue's validation, on the logistic curve of
+/// [`logistic_success_known_optimum_within_tolerance`], over 100 seeds: the chosen w, validated on
+/// 50 fresh runs (run indices 1000 to 1049, seeds the tune never used), meets the target within
+/// one binomial SE in at least 90 % of seeds; and the paper's way (20 runs at each of six weights,
+/// here the paper's own grid 25, 50, 100, 150, 200, 300, every weight validated the same way, the
+/// best validated base reward among those that meet the target) does not beat the tune's validated
+/// base reward by more than one combined SEM in at least 85 % of seeds (a regression bound:
+/// measured 89 %; in the others the tune chose a weight above the grid's 25, where w* = 20).
+#[test]
+fn validated_on_fresh_runs_and_against_the_paper_s_grid() {
+    use mdh_tune::validate;
+    let s = TuneSettings::new(0.85, 1.0, 1000.0);
+    let p = |w: f64| sigmoid(2.5 * (w / 10.0).ln());
+    let grid = [25.0, 50.0, 100.0, 150.0, 200.0, 300.0];
+    let (mut meets, mut not_beaten, mut true_not_beaten) = (0, 0, 0);
+    for seed in 0..100 {
+        let mut e = Synthetic::new(p, base, 4.0, seed);
+        let c = tune("resolution_time", &s, &mut e)
+            .unwrap()
+            .chosen()
+            .unwrap()
+            .clone();
+        let v = validate(&mut e, c.point, c.weight, 1000, 50).unwrap();
+        meets += v.meets(0.85) as usize;
+        // The grid's weights get points of their own (their seeds differ from the tune's).
+        let best = grid
+            .iter()
+            .enumerate()
+            .map(|(i, w)| validate(&mut e, 100 + i, *w, 0, 20).unwrap())
+            .filter(|g| g.success_rate() >= 0.85)
+            .max_by(|a, b| a.base_reward_mean.total_cmp(&b.base_reward_mean))
+            .map(|g| validate(&mut e, g.point, g.weight, 1000, 50).unwrap())
+            .filter(|g| g.meets(0.85));
+        let Some(g) = best else {
+            not_beaten += 1;
+            true_not_beaten += 1;
+            continue;
+        };
+        let se = (v.base_reward_sem.powi(2) + g.base_reward_sem.powi(2)).sqrt();
+        not_beaten += (v.base_reward_mean >= g.base_reward_mean - se) as usize;
+        true_not_beaten += (base(c.weight) >= base(g.weight)) as usize;
+    }
+    eprintln!(
+        "validation: meets the target within one SE in {meets} % of seeds; the paper's grid does \
+         not beat it by more than one SEM in {not_beaten} %, by its true base reward in \
+         {true_not_beaten} %"
+    );
+    assert!(meets >= 90, "{meets}");
+    assert!(not_beaten >= 85, "{not_beaten}");
+}
