@@ -379,3 +379,36 @@ fn the_report_recommends_and_is_written() {
     assert!(!svg.contains("NaN"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// With a base reward that does not depend on w (every run pays 3.0), every feasible weight is
+/// as good as any other: the tie goes to the smallest feasible grid weight, and nothing is NaN.
+#[test]
+fn a_flat_base_reward_takes_the_smallest_feasible_weight() {
+    let mut e = Synthetic::new(curve, |_| 3.0, 0.0, 2);
+    let k = tune("resolution_time", &settings(), &mut e).unwrap();
+    let c = k.chosen().unwrap();
+    assert_eq!(k.base_model.degree, 0);
+    assert_eq!(c.base_reward.estimate, 3.0);
+    let feasible: Vec<usize> = (0..k.curve.len())
+        .filter(|&i| k.curve[i].success.estimate >= 0.85)
+        .collect();
+    assert_eq!(Some(&c.point), feasible.first());
+    assert!(!TuneReport::new("flat", vec![k]).to_json().contains("NaN"));
+}
+
+/// A success that falls with w (the hypothesis reward hurts) while the base reward rises with
+/// it: the fit is decreasing and the chosen weight is at the upper end of the feasible weights,
+/// below the true crossing `w = 10 exp(-logit(0.85) / 2.5) = 5.0`.
+#[test]
+fn a_decreasing_success_is_fitted_as_such() {
+    let falling = |w: f64| curve(100.0 / w);
+    let crossing = 10.0 * (-(0.85f64 / 0.15).ln() / 2.5).exp();
+    let mut e = Synthetic::new(falling, |w: f64| w.ln(), 1.0, 4);
+    let k = tune("resolution_time", &settings(), &mut e).unwrap();
+    assert_eq!(k.success_model.shape, "decreasing");
+    let w = k.chosen().unwrap().weight;
+    assert!(
+        w <= crossing * 1.5 && w >= crossing / 1.5,
+        "{w} vs {crossing}"
+    );
+}
