@@ -4,9 +4,9 @@
 use crate::{Evaluator, RunOutcome, Trial, TuneError};
 use serde::{Deserialize, Serialize};
 
-/// The runs at one weight, summarised.
+/// The runs at one weight, summarised (a weight the tune tried, a validation, a grid weight).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Validation {
+pub struct WeightRuns {
     /// The weight's point (as the evaluator knows it).
     pub point: usize,
     /// The weight.
@@ -21,7 +21,7 @@ pub struct Validation {
     pub base_reward_sem: f64,
 }
 
-impl Validation {
+impl WeightRuns {
     /// The observed success rate.
     pub fn success_rate(&self) -> f64 {
         self.successes as f64 / self.runs.max(1) as f64
@@ -38,7 +38,8 @@ impl Validation {
         self.success_rate() + self.success_se() >= target
     }
 
-    fn of(point: usize, weight: f64, outcomes: &[RunOutcome]) -> Self {
+    /// The summary of `outcomes`, the runs at `(point, weight)`.
+    pub fn of(point: usize, weight: f64, outcomes: &[RunOutcome]) -> Self {
         let n = outcomes.len() as f64;
         let mean = outcomes.iter().map(|o| o.base_reward).sum::<f64>() / n.max(1.0);
         let sem = if outcomes.len() < 2 {
@@ -70,12 +71,12 @@ pub fn validate<E: Evaluator>(
     weight: f64,
     first_run: usize,
     runs: usize,
-) -> Result<Validation, TuneError> {
+) -> Result<WeightRuns, TuneError> {
     let trials: Vec<Trial> = (first_run..first_run + runs)
         .map(|run| Trial { point, weight, run })
         .collect();
     let outcomes = crate::search::checked_batch(eval, &trials)?;
-    Ok(Validation::of(point, weight, &outcomes))
+    Ok(WeightRuns::of(point, weight, &outcomes))
 }
 
 /// The paper's way of choosing w: the same number of runs at each weight of a fixed grid, then
@@ -84,7 +85,7 @@ pub fn validate<E: Evaluator>(
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GridChoice {
     /// Every grid weight's runs.
-    pub weights: Vec<Validation>,
+    pub weights: Vec<WeightRuns>,
     /// The index in `weights` of the chosen one (`None`: no weight reached the target).
     pub chosen: Option<usize>,
 }
@@ -119,7 +120,7 @@ mod tests {
 
     #[test]
     fn validation_counts_and_the_one_se_rule() {
-        let v = Validation::of(
+        let v = WeightRuns::of(
             0,
             1.0,
             &[

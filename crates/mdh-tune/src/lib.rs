@@ -63,7 +63,7 @@ mod report;
 mod search;
 pub mod synthetic;
 
-pub use check::{GridChoice, Validation, grid_choice, validate};
+pub use check::{GridChoice, WeightRuns, grid_choice, validate};
 pub use model::{BaseModel, Interval, SuccessModel};
 pub use plot::tune_plot;
 pub use report::{

@@ -195,7 +195,7 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
         lo = lo.min(c.base_reward.low);
         hi = hi.max(c.base_reward.high);
     }
-    for t in &k.tried {
+    for t in k.tried.iter().map(|t| &t.summary) {
         lo = lo.min(t.base_reward_mean - t.base_reward_sem);
         hi = hi.max(t.base_reward_mean + t.base_reward_sem);
     }
@@ -240,7 +240,7 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
         "black",
         Some("6 4"),
     );
-    for t in &k.tried {
+    for t in k.tried.iter().map(|t| &t.summary) {
         let n = t.runs.to_string();
         top.marker(
             &mut svg,

@@ -1,6 +1,7 @@
 //! What a tune found ([`KindTune`], one per reward kind), the report over kinds with its
 //! recommendation ([`TuneReport`]), and its files (`tune.md`, `tune.json`, `tune-KIND.svg`).
 
+use crate::check::WeightRuns;
 use crate::model::{BaseModel, Interval, SuccessModel};
 use crate::{TuneError, TuneSettings};
 use serde::{Deserialize, Serialize};
@@ -21,33 +22,11 @@ pub struct RunRow {
 /// A weight the tune tried, with its runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TriedWeight {
-    /// Index on the grid.
-    pub point: usize,
-    /// The weight.
-    pub weight: f64,
-    /// Runs made here.
-    pub runs: usize,
-    /// Runs with a correct decision in time.
-    pub successes: usize,
-    /// Mean base reward of the runs.
-    pub base_reward_mean: f64,
-    /// Its standard error (0 for fewer than two runs).
-    pub base_reward_sem: f64,
+    /// The weight and its runs, summarised.
+    #[serde(flatten)]
+    pub summary: WeightRuns,
     /// Every run, by run index.
     pub outcomes: Vec<RunRow>,
-}
-
-impl TriedWeight {
-    /// The observed success rate.
-    pub fn success_rate(&self) -> f64 {
-        self.successes as f64 / self.runs.max(1) as f64
-    }
-
-    /// The binomial standard error of [`TriedWeight::success_rate`].
-    pub fn success_se(&self) -> f64 {
-        let p = self.success_rate();
-        (p * (1.0 - p) / self.runs.max(1) as f64).sqrt()
-    }
 }
 
 /// The fitted curves at one grid weight.
@@ -311,7 +290,7 @@ impl TuneReport {
                 k.base_model.residual_sd,
                 k.kind
             );
-            for t in &k.tried {
+            for t in k.tried.iter().map(|t| &t.summary) {
                 let c = &k.curve[t.point];
                 let _ = writeln!(
                     s,

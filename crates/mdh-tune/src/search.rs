@@ -273,32 +273,17 @@ pub fn tune<E: Evaluator>(
         .iter()
         .enumerate()
         .filter(|(_, o)| !o.is_empty())
-        .map(|(point, o)| {
-            let base: Vec<f64> = o.iter().map(|r| r.base_reward).collect();
-            let n = base.len() as f64;
-            let mean = base.iter().sum::<f64>() / n;
-            let sem = if base.len() < 2 {
-                0.0
-            } else {
-                (base.iter().map(|b| (b - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt()
-            };
-            TriedWeight {
-                point,
-                weight: runs.grid[point],
-                runs: o.len(),
-                successes: o.iter().filter(|r| r.success_in_time).count(),
-                base_reward_mean: mean,
-                base_reward_sem: sem,
-                outcomes: o
-                    .iter()
-                    .enumerate()
-                    .map(|(run, r)| RunRow {
-                        run,
-                        success_in_time: r.success_in_time,
-                        base_reward: r.base_reward,
-                    })
-                    .collect(),
-            }
+        .map(|(point, o)| TriedWeight {
+            summary: crate::WeightRuns::of(point, runs.grid[point], o),
+            outcomes: o
+                .iter()
+                .enumerate()
+                .map(|(run, r)| RunRow {
+                    run,
+                    success_in_time: r.success_in_time,
+                    base_reward: r.base_reward,
+                })
+                .collect(),
         })
         .collect();
     Ok(KindTune {

@@ -360,7 +360,7 @@ fn the_report_recommends_and_is_written() {
         r.kinds[1]
             .tried
             .iter()
-            .map(|t| (t.point, t.runs, t.successes))
+            .map(|t| (t.summary.point, t.summary.runs, t.summary.successes))
             .collect()
     };
     assert_eq!(counts(&back), counts(&report));
