@@ -126,6 +126,7 @@ pub trait Evaluator {
 /// What a tune is asked to do and with how many runs. [`TuneSettings::new`] fills in the
 /// defaults; every field is checked by [`TuneSettings::validate`] before a run is made.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TuneSettings {
     /// The success rate in time to reach, in (0, 1).
     pub target: f64,
