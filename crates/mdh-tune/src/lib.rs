@@ -243,17 +243,31 @@ impl TuneSettings {
     }
 
     /// The candidate weights: `grid_points` values log-spaced from `min_weight` to `max_weight`
-    /// (both ends exact).
+    /// (both ends exact), the others rounded to the fewest significant digits (at least 4) that
+    /// keep them distinct, so that they read well and survive a round trip through JSON or a
+    /// config file bit for bit.
     pub fn grid(&self) -> Vec<f64> {
         let n = self.grid_points;
         let (a, b) = (self.min_weight.ln(), self.max_weight.ln());
-        (0..n)
-            .map(|i| match i {
-                0 => self.min_weight,
-                i if i + 1 == n => self.max_weight,
-                i => (a + (b - a) * i as f64 / (n - 1) as f64).exp(),
-            })
-            .collect()
+        let exact: Vec<f64> = (0..n)
+            .map(|i| (a + (b - a) * i as f64 / (n - 1) as f64).exp())
+            .collect();
+        for digits in 4..=15 {
+            let g: Vec<f64> = (0..n)
+                .map(|i| match i {
+                    0 => self.min_weight,
+                    i if i + 1 == n => self.max_weight,
+                    i => round_significant(exact[i], digits),
+                })
+                .collect();
+            if g.windows(2).all(|w| w[0] < w[1]) {
+                return g;
+            }
+        }
+        let mut g = exact;
+        g[0] = self.min_weight;
+        g[n - 1] = self.max_weight;
+        g
     }
 
     /// The grid indices of the opening design: `initial_weights` indices spread evenly from the
@@ -265,6 +279,20 @@ impl TuneSettings {
             .collect();
         v.dedup();
         v
+    }
+}
+
+/// `x > 0` rounded to `digits` significant digits: the f64 nearest to that short decimal (an
+/// integer divided or multiplied by an exact power of ten), so its shortest decimal form is
+/// the short decimal and it parses back to itself.
+fn round_significant(x: f64, digits: i32) -> f64 {
+    let m = digits - 1 - x.log10().floor() as i32;
+    if m >= 0 {
+        let d = 10f64.powi(m);
+        (x * d).round() / d
+    } else {
+        let d = 10f64.powi(-m);
+        (x / d).round() * d
     }
 }
 
@@ -312,6 +340,9 @@ pub enum TuneError {
         /// What is wrong.
         reason: String,
     },
+    /// The models could not be fitted to the runs made (a numerical failure, not a user error).
+    #[error("the tune's models could not be fitted: {0}")]
+    Fit(String),
     /// No candidate weight reached the target within the budget.
     #[error(
         "{kind}: no weight in [{min}, {max}] reaches success in time >= {target} after \

@@ -214,13 +214,14 @@ pub fn tune<E: Evaluator>(
         .map(|p| (p, settings.initial_runs))
         .collect();
     runs.make(eval, &opening)?;
-    let no_fit = || TuneError::BadOutcome {
-        weight: settings.min_weight,
-        run: 0,
-        reason: "the models could not be fitted to the runs (singular information)".into(),
-    };
     let (f, stopped) = loop {
-        let f = fit(&runs, &axis, settings).ok_or_else(no_fit)?;
+        let f = fit(&runs, &axis, settings).ok_or_else(|| {
+            TuneError::Fit(format!(
+                "after {} runs, neither model could be fitted (singular information, or Newton's \
+                 method did not converge)",
+                runs.used()
+            ))
+        })?;
         let candidate = f.candidate();
         let undecided = f.undecided(candidate, settings.z);
         if undecided.is_empty() {

@@ -171,7 +171,7 @@ fn evaluator_failures_name_the_run() {
     let err = tune("resolution_time", &settings(), &mut Failing).unwrap_err();
     assert_eq!(
         err.to_string(),
-        "run 3 at w = 5.62341325190349 failed: the planner broke"
+        "run 3 at w = 5.623 failed: the planner broke"
     );
     struct NotFinite;
     impl Evaluator for NotFinite {
@@ -411,4 +411,36 @@ fn a_decreasing_success_is_fitted_as_such() {
         w <= crossing * 1.5 && w >= crossing / 1.5,
         "{w} vs {crossing}"
     );
+}
+
+/// The grid's weights are short decimals that read back bit for bit (as a config's sweep
+/// weights must: the runs store compares them by their bits), increasing, with exact ends, also
+/// for a range too narrow for four digits.
+#[test]
+fn grid_weights_are_short_and_survive_json() {
+    for (lo, hi, n) in [
+        (1.0, 1000.0, 49),
+        (25.0, 300.0, 25),
+        (10.0, 10.01, 49),
+        (0.5, 7.0, 3),
+    ] {
+        let s = TuneSettings {
+            grid_points: n,
+            initial_weights: 3,
+            ..TuneSettings::new(0.85, lo, hi)
+        };
+        let g = s.grid();
+        assert_eq!(g.len(), n);
+        assert_eq!((g[0], g[n - 1]), (lo, hi));
+        assert!(g.windows(2).all(|w| w[0] < w[1]), "{g:?}");
+        let text = serde_json::to_string(&g).unwrap();
+        let back: Vec<f64> = serde_json::from_str(&text).unwrap();
+        assert!(back.iter().zip(&g).all(|(a, b)| a.to_bits() == b.to_bits()));
+        if lo == 1.0 {
+            assert!(g.iter().all(|w| format!("{w}").len() <= 5), "{g:?}");
+            // log-spaced: successive ratios equal to within the rounding
+            let r = 1000f64.powf(1.0 / 48.0);
+            assert!(g.windows(2).all(|w| (w[1] / w[0] / r - 1.0).abs() < 2e-3));
+        }
+    }
 }
