@@ -4,7 +4,12 @@
 //! The `mdh` binary calls [`main_with`] with the built-in problems; an outside crate calls it with
 //! its own registry and gets the same commands, files and messages for its problems.
 
-use crate::{ExperimentError, Outcome, Registry, RunOptions, Spec, results};
+use crate::error::ExperimentError;
+use crate::folder::{self, Outcome, RunOptions};
+use crate::reports::{figures, results};
+use crate::schema::Config;
+use crate::spec::{Registry, Spec};
+use crate::store::{self, CONFIG_FILE};
 use clap::{Parser, Subcommand, ValueEnum};
 use mdh_sim::Shard;
 use std::path::{Path, PathBuf};
@@ -103,7 +108,7 @@ enum Command {
 
 /// Loads and validates a config file.
 pub fn load(config: &Path, registry: &Registry) -> Result<Spec, ExperimentError> {
-    crate::Config::from_file(config)?
+    Config::from_file(config)?
         .validate(registry)
         .map_err(|source| ExperimentError::ConfigFile {
             path: config.to_path_buf(),
@@ -123,7 +128,7 @@ fn refuse_overwriting_input(
         .output
         .clone()
         .unwrap_or_else(|| PathBuf::from(&spec.config.output));
-    let target = folder.join(crate::CONFIG_FILE);
+    let target = folder.join(CONFIG_FILE);
     let same = match (
         std::fs::canonicalize(config),
         std::fs::canonicalize(&target),
@@ -135,7 +140,7 @@ fn refuse_overwriting_input(
         return Ok(());
     }
     let now = std::fs::read_to_string(config).map_err(|e| ExperimentError::io(config, e))?;
-    if now == crate::resolved_config_text(spec, &folder)? {
+    if now == folder::resolved_config_text(spec, &folder)? {
         return Ok(());
     }
     Err(ExperimentError::Usage(format!(
@@ -143,7 +148,7 @@ fn refuse_overwriting_input(
          filled in, this run count): copy it elsewhere or choose another output folder \
          (--output)",
         config.display(),
-        crate::CONFIG_FILE
+        CONFIG_FILE
     )))
 }
 
@@ -186,7 +191,7 @@ fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
             out.missing.len(),
             out.missing.len() + out.records.len(),
             out.folder.display(),
-            crate::store::list_units(&out.missing)
+            store::list_units(&out.missing)
         );
     }
 }
@@ -209,7 +214,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             quiet,
             compare,
         } => {
-            let mut cfg = crate::Config::from_file(&config)?;
+            let mut cfg = Config::from_file(&config)?;
             if let Some(n) = runs {
                 cfg.runs = n;
             }
@@ -229,7 +234,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             };
             refuse_overwriting_input(&config, &spec, &opts)?;
             let start = std::time::Instant::now();
-            let out = crate::run_experiment(&spec, &opts)?;
+            let out = folder::run_experiment(&spec, &opts)?;
             eprintln!(
                 "{}: {} runs done now, {} found finished, in {:.1} s",
                 spec.name(),
@@ -240,9 +245,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             if out.summary.is_none() {
                 println!(
                     "shard {shard} written to {}; run `{} merge {}` when all shards are done",
-                    out.folder
-                        .join(crate::store::shard_file_name(shard))
-                        .display(),
+                    out.folder.join(store::shard_file_name(shard)).display(),
                     program_name(),
                     out.folder.display()
                 );
@@ -263,22 +266,22 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
         }
         Command::Merge { folder } => {
             let folder = if folder.is_file() {
-                PathBuf::from(crate::Config::from_file(&folder)?.output)
+                PathBuf::from(Config::from_file(&folder)?.output)
             } else {
                 folder
             };
-            let out = crate::merge(&folder, registry)?;
-            let spec = crate::load_folder_spec(&folder, registry)?;
+            let out = folder::merge(&folder, registry)?;
+            let spec = folder::load_folder_spec(&folder, registry)?;
             print_outcome(&spec, &out, None);
             Ok(())
         }
         Command::Figures { folder, out } => {
-            let (spec, records, notes) = crate::load_folder(&folder, registry)?;
+            let (spec, records, notes) = folder::load_folder(&folder, registry)?;
             for note in notes {
                 eprintln!("{}: note: {note}", program_name());
             }
             let out = out.unwrap_or_else(|| folder.join("figures"));
-            for f in crate::figures::write_figures(&spec, &records, &out)? {
+            for f in figures::write_figures(&spec, &records, &out)? {
                 println!("{}", f.display());
             }
             Ok(())
@@ -286,7 +289,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
         Command::Compare { folders, out } => {
             let mut experiments = Vec::new();
             for folder in &folders {
-                let (spec, records, notes) = crate::load_folder(folder, registry)?;
+                let (spec, records, notes) = folder::load_folder(folder, registry)?;
                 for note in notes {
                     eprintln!("{}: note: {note}", program_name());
                 }
@@ -294,16 +297,16 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
                 // Two folders of one config are told apart by their folder names.
                 if experiments
                     .iter()
-                    .any(|e: &crate::figures::Compared| e.name == name)
+                    .any(|e: &figures::Compared| e.name == name)
                 {
                     name = format!("{name} ({})", folder.display());
                 }
-                experiments.push(crate::figures::Compared {
+                experiments.push(figures::Compared {
                     name,
-                    rows: crate::summarise(&spec, &records),
+                    rows: results::summarise(&spec, &records),
                 });
             }
-            let files = crate::figures::write_comparison(&experiments, &out)?;
+            let files = figures::write_comparison(&experiments, &out)?;
             let md = std::fs::read_to_string(&files[0])
                 .map_err(|e| ExperimentError::io(&files[0], e))?;
             println!("{md}");
@@ -313,8 +316,8 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             Ok(())
         }
         Command::Report { folder, compare } => {
-            let out = crate::report(&folder, registry)?;
-            let spec = crate::load_folder_spec(&folder, registry)?;
+            let out = folder::report(&folder, registry)?;
+            let spec = folder::load_folder_spec(&folder, registry)?;
             print_outcome(&spec, &out, compare);
             Ok(())
         }

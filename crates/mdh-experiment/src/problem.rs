@@ -1,25 +1,27 @@
-//! The [`Problem`] adapter trait, the [`Beliefs`] a problem declares, and the [`Registry`] the
-//! config layer resolves `problem.type` against.
+//! The [`Problem`] adapter trait and the [`Beliefs`] a problem declares.
 //!
 //! A problem crate knows only mdh-core; its adapter (a small `impl Problem`) tells this layer
 //! what the config cannot: the parameters' type, how to build one model per hypothesis, which
 //! beliefs the models support, and how to label actions and observations in the trace. Which
-//! beliefs a problem supports is written once, in [`Problem::beliefs`]: validation reads the kinds
-//! from it, and the episode is built by the same entry. Nothing here matches on a problem's name.
+//! beliefs a problem supports is written once, in [`Problem::beliefs`]: resolving a config binds
+//! the config's belief to its entry there (or names the kinds there are), and the episode is
+//! built by that entry. Every `Problem` is a [`ProblemEntry`] of a [`crate::spec::Registry`].
+//! Nothing here matches on a problem's name.
 
-use crate::ExperimentError;
-use crate::config::{BeliefConfig, BeliefKind, ConfigError, ProblemConfig, ProblemFacts, Spec};
-use crate::results::Reference;
-use crate::run::{EpisodeOutput, Job, run_bmdp, run_bmdp_without_likelihood};
-use mdh_belief::{gm_ukf, mm_factored_pf, mm_pf};
+use crate::error::{ConfigError, ExperimentError};
+use crate::record::EpisodeOutput;
+use crate::reference::Reference;
+use crate::run::{Job, Labels, run_bmdp, run_bmdp_without_likelihood};
+use crate::schema::{BeliefConfig, BeliefKind, ParticleFilterOptions, ProblemConfig, short};
+use crate::spec::{ProblemEntry, ProblemFacts, ResolvedProblem, Spec, unsupported_belief};
+use mdh_belief::{UkfConfig, gm_ukf, mm_factored_pf, mm_pf};
 use mdh_core::{
-    DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp, ReduceBelief,
-    Updater,
+    Actions, DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp,
+    ReduceBelief, Updater,
 };
 use mdh_sim::EpisodeSetup;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 /// A problem as the experiment layer sees it: what a config's `problem` block holds, how to
@@ -100,9 +102,15 @@ pub trait Problem: Clone + Send + Sync + 'static {
     }
 }
 
-/// How one episode is built and run for one kind of belief.
+/// One episode of a bound belief: the hypotheses' models in, the episode's output out.
 type EpisodeFn<M> =
     Arc<dyn Fn(Vec<M>, &Job<'_, M>) -> Result<EpisodeOutput, ExperimentError> + Send + Sync>;
+
+/// Binds a particle filter's options (joint or factored) to its episode.
+type ParticleBinder<M> = Arc<dyn Fn(ParticleFilterOptions) -> EpisodeFn<M> + Send + Sync>;
+
+/// Binds a UKF's options to its episode.
+type UkfBinder<M> = Arc<dyn Fn(UkfConfig) -> EpisodeFn<M> + Send + Sync>;
 
 /// The beliefs a problem's models support, each with how to build it: a builder whose methods
 /// exist only where the model implements the capability the filter needs.
@@ -113,18 +121,24 @@ type EpisodeFn<M> =
 /// Beliefs::new().exact(MyExactUpdater::new)                     // the problem's own updater
 /// ```
 pub struct Beliefs<M: Pomdp> {
-    entries: BTreeMap<BeliefKind, EpisodeFn<M>>,
+    particle_filter: Option<ParticleBinder<M>>,
+    factored_particle_filter: Option<ParticleBinder<M>>,
+    ukf: Option<UkfBinder<M>>,
+    exact: Option<EpisodeFn<M>>,
     ukf_dimension: Option<usize>,
-    /// Kinds whose model has no observation likelihood (no `pomcpow` planner).
-    without_likelihood: std::collections::BTreeSet<BeliefKind>,
+    /// Whether the UKF's model has an observation likelihood (every other kind needs one).
+    ukf_has_likelihood: bool,
 }
 
 impl<M: Pomdp> Default for Beliefs<M> {
     fn default() -> Self {
         Self {
-            entries: BTreeMap::new(),
+            particle_filter: None,
+            factored_particle_filter: None,
+            ukf: None,
+            exact: None,
             ukf_dimension: None,
-            without_likelihood: Default::default(),
+            ukf_has_likelihood: true,
         }
     }
 }
@@ -139,35 +153,53 @@ impl<M: Pomdp> Beliefs<M> {
 
     /// The supported kinds, in a fixed order.
     pub fn kinds(&self) -> Vec<BeliefKind> {
-        self.entries.keys().copied().collect()
+        [
+            (BeliefKind::ParticleFilter, self.particle_filter.is_some()),
+            (
+                BeliefKind::FactoredParticleFilter,
+                self.factored_particle_filter.is_some(),
+            ),
+            (BeliefKind::Ukf, self.ukf.is_some()),
+            (BeliefKind::Exact, self.exact.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(k, there)| there.then_some(k))
+        .collect()
     }
 
     /// Whether the model behind `kind` has an observation likelihood (what the `pomcpow` planner
     /// needs).
     pub fn has_likelihood(&self, kind: BeliefKind) -> bool {
-        !self.without_likelihood.contains(&kind)
+        kind != BeliefKind::Ukf || self.ukf_has_likelihood
     }
 
-    fn with(mut self, kind: BeliefKind, f: EpisodeFn<M>) -> Self {
-        self.entries.insert(kind, f);
-        self
+    /// The episode of the belief `b` asks for, its options bound; refused, naming the field and
+    /// the kinds there are, when `problem` does not support it.
+    fn bind(&self, problem: &str, b: &BeliefConfig) -> Result<EpisodeFn<M>, ConfigError> {
+        let bound = match b {
+            BeliefConfig::ParticleFilter(o) if o.factored => {
+                self.factored_particle_filter.as_ref().map(|f| f(*o))
+            }
+            BeliefConfig::ParticleFilter(o) => self.particle_filter.as_ref().map(|f| f(*o)),
+            BeliefConfig::Ukf(u) => self.ukf.as_ref().map(|f| f(*u)),
+            BeliefConfig::Exact {} => self.exact.clone(),
+        };
+        bound.ok_or_else(|| unsupported_belief(problem, &self.kinds(), b))
     }
 
     /// The problem's own updater (`{"type": "exact"}`), one per hypothesis model.
-    pub fn exact<U, F>(self, make: F) -> Self
+    pub fn exact<U, F>(mut self, make: F) -> Self
     where
         M: ObservationModel + Clone,
         U: Updater<Model = M> + 'static,
         F: Fn(M) -> U + Send + Sync + 'static,
     {
-        self.with(
-            BeliefKind::Exact,
-            Arc::new(move |models, job| {
-                let updaters = models.into_iter().map(&make).collect();
-                let bmdp = MdhBmdp::new(updaters, job.spec.prior.clone(), job.reward())?;
-                run_bmdp(&bmdp, job, None)
-            }),
-        )
+        self.exact = Some(Arc::new(move |models, job| {
+            let updaters = models.into_iter().map(&make).collect();
+            let bmdp = MdhBmdp::new(updaters, job.spec.prior.clone(), job.reward())?;
+            run_bmdp(&bmdp, job, None)
+        }));
+        self
     }
 }
 
@@ -180,42 +212,32 @@ type MmBuilder<M, U> = fn(
     mdh_core::HypothesisReward,
 ) -> mdh_core::Result<MdhBmdp<U>>;
 
-/// The episode of a multiple-model particle filter built by `build`, with the config's common
+/// The binder of a multiple-model particle filter built by `build`, with the config's common
 /// random numbers and in-tree particle budget (`tree_particles`) options.
-fn particle_episode<M, U>(build: MmBuilder<M, U>) -> EpisodeFn<M>
+fn particle_binder<M, U>(build: MmBuilder<M, U>) -> ParticleBinder<M>
 where
     M: ObservationModel + Clone + Send + Sync + 'static,
     U: ReduceBelief<Model = M> + 'static,
 {
-    Arc::new(move |models, job| {
-        let o = job.particle_filter()?;
-        let bmdp = build(models, o.filter, job.spec.prior.clone(), job.reward())?
-            .with_common_random_numbers(o.common_random_numbers);
-        match o.tree_particles {
-            Some(n) => run_bmdp(&bmdp, job, Some(&|b| bmdp.reduced_belief(b, n))),
-            None => run_bmdp(&bmdp, job, None),
-        }
+    Arc::new(move |o: ParticleFilterOptions| -> EpisodeFn<M> {
+        Arc::new(move |models, job| {
+            let bmdp = build(models, o.filter, job.spec.prior.clone(), job.reward())?
+                .with_common_random_numbers(o.common_random_numbers);
+            match o.tree_particles {
+                Some(n) => run_bmdp(&bmdp, job, Some(&|b| bmdp.reduced_belief(b, n))),
+                None => run_bmdp(&bmdp, job, None),
+            }
+        })
     })
 }
 
 impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
     /// A bootstrap particle filter per hypothesis (MM-PF, `{"type": "particle_filter"}`).
-    pub fn particle_filter(self) -> Self {
-        self.with(BeliefKind::ParticleFilter, particle_episode(mm_pf::<M>))
+    pub fn particle_filter(mut self) -> Self {
+        self.particle_filter = Some(particle_binder(mm_pf::<M>));
+        self
     }
-}
 
-impl<M: FactoredPomdp + ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
-    /// One particle set per state factor per hypothesis (`"factored": true`).
-    pub fn factored_particle_filter(self) -> Self {
-        self.with(
-            BeliefKind::FactoredParticleFilter,
-            particle_episode(mm_factored_pf::<M>),
-        )
-    }
-}
-
-impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
     /// A UKF per hypothesis over the model's `N`-dimensional Gaussian part with `K`-dimensional
     /// measurements (GM-UKF, `{"type": "ukf"}`).
     pub fn ukf<const N: usize, const K: usize>(mut self) -> Self
@@ -223,10 +245,22 @@ impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
         M: GaussianModel<N, K>,
     {
         self.ukf_dimension = Some(N);
-        self.with(
-            BeliefKind::Ukf,
-            Arc::new(|models, job| run_bmdp(&gm_ukf_of::<M, N, K>(models, job)?, job, None)),
-        )
+        self.ukf_has_likelihood = true;
+        self.ukf = Some(Arc::new(|cfg: UkfConfig| -> EpisodeFn<M> {
+            Arc::new(move |models, job| {
+                let bmdp = gm_ukf::<M, N, K>(models, cfg, job.spec.prior.clone(), job.reward())?;
+                run_bmdp(&bmdp, job, None)
+            })
+        }));
+        self
+    }
+}
+
+impl<M: FactoredPomdp + ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
+    /// One particle set per state factor per hypothesis (`"factored": true`).
+    pub fn factored_particle_filter(mut self) -> Self {
+        self.factored_particle_filter = Some(particle_binder(mm_factored_pf::<M>));
+        self
     }
 }
 
@@ -240,39 +274,18 @@ impl<M: Pomdp + Clone + Send + Sync + 'static> Beliefs<M> {
         M: GaussianModel<N, K>,
     {
         self.ukf_dimension = Some(N);
-        self.without_likelihood.insert(BeliefKind::Ukf);
-        self.with(
-            BeliefKind::Ukf,
-            Arc::new(|models, job| {
-                run_bmdp_without_likelihood(&gm_ukf_of::<M, N, K>(models, job)?, job, None)
-            }),
-        )
+        self.ukf_has_likelihood = false;
+        self.ukf = Some(Arc::new(|cfg: UkfConfig| -> EpisodeFn<M> {
+            Arc::new(move |models, job| {
+                let bmdp = gm_ukf::<M, N, K>(models, cfg, job.spec.prior.clone(), job.reward())?;
+                run_bmdp_without_likelihood(&bmdp, job, None)
+            })
+        }));
+        self
     }
 }
 
-/// The GM-UKF of an episode: a UKF with the config's options per hypothesis model.
-fn gm_ukf_of<M: GaussianModel<N, K>, const N: usize, const K: usize>(
-    models: Vec<M>,
-    job: &Job<'_, M>,
-) -> Result<mdh_belief::GmUkf<M, N, K>, ExperimentError> {
-    let BeliefConfig::Ukf(cfg) = &job.spec.config.belief else {
-        return Err(job.wrong_belief("ukf"));
-    };
-    Ok(gm_ukf::<M, N, K>(
-        models,
-        *cfg,
-        job.spec.prior.clone(),
-        job.reward(),
-    )?)
-}
-
 /// Labels and plan-change test of a problem for one episode (hypothesis 0's model at hand).
-pub(crate) trait Labels<M: Pomdp>: Sync {
-    fn action_label(&self, a: &M::Action) -> String;
-    fn observation_summary(&self, o: &M::Observation) -> serde_json::Value;
-    fn plan_change(&self, t: usize, a: &M::Action) -> Option<bool>;
-}
-
 struct AdapterLabels<'a, P: Problem> {
     problem: &'a P,
     world: &'a P::Model,
@@ -290,69 +303,15 @@ impl<P: Problem> Labels<P::Model> for AdapterLabels<'_, P> {
     }
 }
 
-/// A problem with its parameters parsed and checked: what a [`Spec`] holds (type-erased, so a
-/// spec has one type whatever the problem).
-pub trait ResolvedProblem: Send + Sync {
-    /// The problem's name.
-    fn name(&self) -> &'static str;
-    /// The `problem` block as the adapter reads it (defaults filled in).
-    fn canonical(&self) -> ProblemConfig;
-    /// Hypothesis and action counts, horizon.
-    fn facts(&self) -> ProblemFacts;
-    /// The belief kinds the problem supports.
-    fn belief_kinds(&self) -> Vec<BeliefKind>;
-    /// The dimension a UKF filters, when the problem supports one.
-    fn ukf_dimension(&self) -> Option<usize>;
-    /// The size of one state in memory (for the particle filters' memory estimate).
-    fn state_bytes(&self) -> usize;
-    /// Whether the model behind belief `kind` has an observation likelihood (the `pomcpow`
-    /// planner needs one).
-    fn has_likelihood(&self, kind: BeliefKind) -> bool;
-    /// Checks the config's decision rule against the parameters.
-    fn check_decision(&self, rule: &DecisionRule) -> Result<(), ConfigError>;
-    /// Published results to compare with.
-    fn reference(&self) -> Option<&'static Reference>;
-    /// Runs one episode of sweep point `point` of `spec` with `setup`, returning its metrics,
-    /// (when `trace`) its per-step records, and its action counts.
-    fn run_episode(
-        &self,
-        spec: &Spec,
-        point: usize,
-        setup: EpisodeSetup,
-        trace: bool,
-    ) -> Result<EpisodeOutput, ExperimentError>;
-
-    /// Checks that the problem supports the configured belief, naming `belief.type` (or
-    /// `belief.factored`) and the kinds it does support.
-    fn check_belief(&self, b: &BeliefConfig) -> Result<(), ConfigError> {
-        let kinds = self.belief_kinds();
-        let want = b.kind();
-        if kinds.contains(&want) {
-            return Ok(());
-        }
-        let list: Vec<String> = kinds.iter().map(ToString::to_string).collect();
-        let supported = format!("{} supports {}", self.name(), list.join(", "));
-        Err(match (b, want) {
-            (BeliefConfig::ParticleFilter(_), BeliefKind::FactoredParticleFilter)
-                if kinds.contains(&BeliefKind::ParticleFilter) =>
-            {
-                ConfigError::new(
-                    "belief.factored",
-                    true,
-                    format!("{} has no factored model ({supported})", self.name()),
-                )
-            }
-            _ => ConfigError::new("belief.type", want, supported),
-        })
-    }
-}
-
 struct Resolved<P: Problem> {
     problem: P,
     params: P::Params,
     facts: ProblemFacts,
-    beliefs: Beliefs<P::Model>,
     canonical: ProblemConfig,
+    /// The config's belief, bound.
+    episode: EpisodeFn<P::Model>,
+    ukf_dimension: Option<usize>,
+    has_likelihood: bool,
 }
 
 impl<P: Problem> ResolvedProblem for Resolved<P> {
@@ -365,17 +324,14 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
     fn facts(&self) -> ProblemFacts {
         self.facts
     }
-    fn belief_kinds(&self) -> Vec<BeliefKind> {
-        self.beliefs.kinds()
-    }
     fn ukf_dimension(&self) -> Option<usize> {
-        self.beliefs.ukf_dimension
+        self.ukf_dimension
     }
     fn state_bytes(&self) -> usize {
         std::mem::size_of::<<P::Model as Pomdp>::State>()
     }
-    fn has_likelihood(&self, kind: BeliefKind) -> bool {
-        self.beliefs.has_likelihood(kind)
+    fn has_likelihood(&self) -> bool {
+        self.has_likelihood
     }
     fn check_decision(&self, rule: &DecisionRule) -> Result<(), ConfigError> {
         self.problem.check_decision(&self.params, rule)
@@ -390,14 +346,6 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
         setup: EpisodeSetup,
         trace: bool,
     ) -> Result<EpisodeOutput, ExperimentError> {
-        let kind = spec.config.belief.kind();
-        let build = self.beliefs.entries.get(&kind).ok_or_else(|| {
-            ExperimentError::Config(ConfigError::new(
-                "belief.type",
-                kind,
-                format!("{} does not support it", self.name()),
-            ))
-        })?;
         let models = self.problem.hypotheses(&self.params)?;
         let world = models.first().cloned().ok_or_else(|| {
             ExperimentError::Config(ConfigError::new(
@@ -419,26 +367,57 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
             labels: &labels,
             plan_change: &plan_change,
         };
-        build(models, &job)
+        (self.episode)(models, &job)
     }
 }
 
-/// A problem adapter behind a trait object, so a [`Registry`] can hold problems of any type.
-trait ProblemEntry: Send + Sync {
-    fn name(&self) -> &'static str;
-    fn resolve(&self, config: &ProblemConfig) -> Result<Arc<dyn ResolvedProblem>, ConfigError>;
+/// Checks the adapter's [`ProblemFacts`] against the models its parameters build: as many
+/// hypotheses and (for a finite action space) as many actions, so that every index a config
+/// gives is checked against what a run will see. A mismatch is the adapter's bug, named so.
+fn check_facts<M: Pomdp>(
+    name: &str,
+    facts: &ProblemFacts,
+    models: &[M],
+) -> Result<(), ConfigError> {
+    let wrong = |what: &str, said: usize, built: usize| {
+        ConfigError::new(
+            "problem",
+            name,
+            format!(
+                "the adapter's ProblemFacts say {said} {what} but its models have {built}: fix \
+                 the adapter's `check` (or build the facts with `ProblemFacts::of`)"
+            ),
+        )
+    };
+    if facts.hypotheses != models.len() {
+        return Err(wrong("hypotheses", facts.hypotheses, models.len()));
+    }
+    if let Some(Actions::Finite(a)) = models.first().map(Pomdp::actions)
+        && a.len() != facts.actions
+    {
+        return Err(wrong("actions", facts.actions, a.len()));
+    }
+    Ok(())
 }
 
 impl<P: Problem> ProblemEntry for P {
-    fn name(&self) -> &'static str {
-        Problem::name(self)
+    fn problem_name(&self) -> &'static str {
+        self.name()
     }
 
-    fn resolve(&self, config: &ProblemConfig) -> Result<Arc<dyn ResolvedProblem>, ConfigError> {
+    fn resolve(
+        &self,
+        config: &ProblemConfig,
+        belief: &BeliefConfig,
+    ) -> Result<Arc<dyn ResolvedProblem>, ConfigError> {
         let raw = serde_json::Value::Object(config.params.clone());
         let params: P::Params = serde_json::from_value(raw.clone())
-            .map_err(|e| ConfigError::new("problem", crate::config::short(&raw), e.to_string()))?;
+            .map_err(|e| ConfigError::new("problem", short(&raw), e.to_string()))?;
         let facts = self.check(&params)?;
+        let models = self
+            .hypotheses(&params)
+            .map_err(|e| ConfigError::from_core("problem", e))?;
+        check_facts(self.name(), &facts, &models)?;
         let canonical = match serde_json::to_value(&params) {
             Ok(serde_json::Value::Object(params)) => ProblemConfig {
                 kind: config.kind.clone(),
@@ -452,57 +431,16 @@ impl<P: Problem> ProblemEntry for P {
                 ));
             }
         };
+        let beliefs = self.beliefs();
+        let episode = beliefs.bind(self.name(), belief)?;
         Ok(Arc::new(Resolved {
             problem: self.clone(),
             params,
             facts,
-            beliefs: self.beliefs(),
             canonical,
+            episode,
+            ukf_dimension: beliefs.ukf_dimension,
+            has_likelihood: beliefs.has_likelihood(belief.kind()),
         }))
-    }
-}
-
-/// The problems a config's `problem.type` may name. The `mdh` binary's registry holds the
-/// built-in problems (crate `mdh-adapters`); an outside crate builds its own and hands it to
-/// [`crate::cli::main_with`].
-#[derive(Clone, Default)]
-pub struct Registry {
-    problems: Vec<Arc<dyn ProblemEntry>>,
-}
-
-impl std::fmt::Debug for Registry {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_list().entries(self.names()).finish()
-    }
-}
-
-impl Registry {
-    /// An empty registry.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Adds a problem; one with the same name is replaced (so a crate can override a built-in).
-    pub fn with<P: Problem>(mut self, problem: P) -> Self {
-        self.problems.retain(|p| p.name() != problem.name());
-        self.problems.push(Arc::new(problem));
-        self
-    }
-
-    /// The registered names, in registration order.
-    pub fn names(&self) -> Vec<&'static str> {
-        self.problems.iter().map(|p| p.name()).collect()
-    }
-
-    /// Parses and checks a config's `problem` block with the adapter its `type` names.
-    pub fn resolve(&self, config: &ProblemConfig) -> Result<Arc<dyn ResolvedProblem>, ConfigError> {
-        match self.problems.iter().find(|p| p.name() == config.kind) {
-            Some(p) => p.resolve(config),
-            None => Err(ConfigError::new(
-                "problem.type",
-                format!("{:?}", config.kind),
-                format!("unknown problem; registered: {}", self.names().join(", ")),
-            )),
-        }
     }
 }

@@ -1,6 +1,6 @@
 //! The progress bar of a run (runs done, ETA) on stderr, as a run observer.
 
-use crate::ExperimentError;
+use crate::error::ExperimentError;
 use crate::record::RunRecord;
 use mdh_sim::{RunObserver, Unit};
 

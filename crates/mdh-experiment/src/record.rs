@@ -1,9 +1,9 @@
 //! What `runs.jsonl` holds: one [`RunRecord`] per (sweep point, run), with its episode metrics
-//! and, optionally, its per-step trace recorded by the trace observer of `run`.
+//! and, optionally, its per-step trace (recorded by `run`'s trace observer). Plain data: the check
+//! of a record against its spec is [`crate::spec::check_record`].
 
-use crate::problem::Labels;
-use mdh_core::{HypothesisRewardKind, MdhBmdp, Pomdp, Updater};
-use mdh_sim::{EpisodeMetrics, Observer, SimError, Step, Unit};
+use mdh_core::HypothesisRewardKind;
+use mdh_sim::{EpisodeMetrics, Unit};
 use serde::{Deserialize, Serialize};
 
 /// Root statistics of one action after a planning call.
@@ -45,68 +45,9 @@ pub struct StepRecord {
 /// How often each action was taken in an episode, by the problem's action labels.
 pub type ActionCounts = std::collections::BTreeMap<String, usize>;
 
-/// Records every step of an episode of the MDH-BMDP (POMDPs.jl's `HistoryRecorder`), with the
-/// problem's labels, when enabled; counts the actions taken in any case.
-pub(crate) struct TraceRecorder<'a, M: Pomdp> {
-    labels: &'a dyn Labels<M>,
-    enabled: bool,
-    steps: Vec<StepRecord>,
-    counts: ActionCounts,
-}
-
-impl<'a, M: Pomdp> TraceRecorder<'a, M> {
-    pub fn new(labels: &'a dyn Labels<M>, enabled: bool) -> Self {
-        Self {
-            labels,
-            enabled,
-            steps: Vec::new(),
-            counts: ActionCounts::new(),
-        }
-    }
-
-    /// The recorded steps and the action counts.
-    pub fn into_parts(self) -> (Vec<StepRecord>, ActionCounts) {
-        (self.steps, self.counts)
-    }
-}
-
-impl<M: Pomdp, U: Updater<Model = M>> Observer<M, MdhBmdp<U>> for TraceRecorder<'_, M> {
-    fn on_step(&mut self, step: &Step<'_, M, MdhBmdp<U>>) -> Result<(), SimError> {
-        *self
-            .counts
-            .entry(self.labels.action_label(step.action))
-            .or_default() += 1;
-        if !self.enabled {
-            return Ok(());
-        }
-        let t = step.belief.t();
-        let root = step
-            .plan
-            .root
-            .iter()
-            .map(|r| RootStat {
-                action: self.labels.action_label(&r.action),
-                n: r.visits,
-                // An unvisited action's Q may be the planner's -inf/NaN sentinel: record it as 0
-                // with its visit count 0 so the trace stays valid JSON.
-                q: if r.q.is_finite() { r.q } else { 0.0 },
-            })
-            .collect();
-        self.steps.push(StepRecord {
-            t,
-            action: self.labels.action_label(step.action),
-            observation: self.labels.observation_summary(step.observation),
-            base_reward: step.reward,
-            hypothesis_probs: step.next_belief.hypothesis_probs(),
-            root,
-            queries: step.plan.queries,
-            plan_time_s: step.plan.elapsed.as_secs_f64(),
-            plan_change: self.labels.plan_change(t, step.action),
-            recoveries: step.update.recoveries.len(),
-        });
-        Ok(())
-    }
-}
+/// What one episode produced: its metrics, its per-step trace (empty when not recorded) and how
+/// often it took each action.
+pub type EpisodeOutput = (EpisodeMetrics, Vec<StepRecord>, ActionCounts);
 
 /// One self-describing line of `runs.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -1,25 +1,29 @@
-//! One unit of an experiment: the MDH-BMDP and the planner built from the spec, run through
-//! mdh-sim's loop with the decision-metrics and trace observers.
+//! One unit of an experiment: the MDH-BMDP a problem's belief builds, the planner the spec
+//! names, run through mdh-sim's loop with the decision-metrics and trace observers.
+//!
+//! [`plan_episode`] is the one place that turns a planner config into a planner: one arm per
+//! planner, each with one leaf value estimate ([`Leaf`]) whatever the rollout config.
 
-use crate::ExperimentError;
-use crate::config::{
-    BeliefConfig, ConfigError, ParticleFilterOptions, PlannerConfig, RolloutConfig, Spec,
-};
-use crate::problem::Labels;
-use crate::record::{ActionCounts, RunRecord, StepRecord, TraceRecorder};
+use crate::error::{ConfigError, ExperimentError};
+use crate::record::{ActionCounts, EpisodeOutput, RootStat, RunRecord, StepRecord};
+use crate::schema::{PlannerConfig, PomcpowOptions, RolloutConfig};
+use crate::spec::{Spec, check_record};
 use mdh_core::{
-    ActionOf, Actions, ConstantValue, FixedPolicy, HypothesisReward, JointBelief, MdhBmdp,
-    ObservationModel, PlanInfo, Planner, Pomdp, RandomPolicy, StateRollout, Updater,
+    ActionOf, Actions, ConstantValue, FixedPolicy, HypothesisReward, JointBelief, MdhBmdp, Mdp,
+    ObservationModel, PlanInfo, Planner, Pomdp, RandomPolicy, RolloutPolicy, StateRollout, Updater,
+    ValueEstimate,
 };
-use mdh_planner::{Dpw, FixedPlanner, FoRollout, MdhPomcpow, RandomPlanner};
+use mdh_planner::{Dpw, FixedPlanner, FoRollout, MdhPomcpow, RandomPlanner, StateEstimate};
 use mdh_sim::{
-    DecisionMetrics, EpisodeEnd, EpisodeMetrics, EpisodeSetup, Observer, SimError, Unit, simulate,
-    unit_seed,
+    DecisionMetrics, EpisodeEnd, EpisodeSetup, Observer, SimError, Step, Unit, simulate, unit_seed,
 };
 
-/// What one episode produced: its metrics, its per-step trace (empty when not recorded) and how
-/// often it took each action.
-pub type EpisodeOutput = (EpisodeMetrics, Vec<StepRecord>, ActionCounts);
+/// Labels and plan-change test of a problem for one episode (hypothesis 0's model at hand).
+pub(crate) trait Labels<M: Pomdp>: Sync {
+    fn action_label(&self, a: &M::Action) -> String;
+    fn observation_summary(&self, o: &M::Observation) -> serde_json::Value;
+    fn plan_change(&self, t: usize, a: &M::Action) -> Option<bool>;
+}
 
 /// Everything one episode needs besides the models.
 pub(crate) struct Job<'a, M: Pomdp> {
@@ -37,22 +41,68 @@ impl<M: Pomdp> Job<'_, M> {
     pub fn reward(&self) -> HypothesisReward {
         self.spec.points[self.point].hypothesis_reward
     }
+}
 
-    /// The particle filter options (validation made sure the belief is one).
-    pub fn particle_filter(&self) -> Result<ParticleFilterOptions, ExperimentError> {
-        match &self.spec.config.belief {
-            BeliefConfig::ParticleFilter(o) => Ok(*o),
-            _ => Err(self.wrong_belief("particle_filter")),
+/// Records every step of an episode of the MDH-BMDP (POMDPs.jl's `HistoryRecorder`), with the
+/// problem's labels, when enabled; counts the actions taken in any case.
+pub(crate) struct TraceRecorder<'a, M: Pomdp> {
+    labels: &'a dyn Labels<M>,
+    enabled: bool,
+    steps: Vec<StepRecord>,
+    counts: ActionCounts,
+}
+
+impl<'a, M: Pomdp> TraceRecorder<'a, M> {
+    pub fn new(labels: &'a dyn Labels<M>, enabled: bool) -> Self {
+        Self {
+            labels,
+            enabled,
+            steps: Vec::new(),
+            counts: ActionCounts::new(),
         }
     }
 
-    /// The error for a belief entry called with another belief's config (a bug, not user input).
-    pub fn wrong_belief(&self, want: &str) -> ExperimentError {
-        ExperimentError::Config(ConfigError::new(
-            "belief.type",
-            self.spec.config.belief.kind(),
-            format!("the {want:?} builder was called with another belief"),
-        ))
+    /// The recorded steps and the action counts.
+    pub fn into_parts(self) -> (Vec<StepRecord>, ActionCounts) {
+        (self.steps, self.counts)
+    }
+}
+
+impl<M: Pomdp, U: Updater<Model = M>> Observer<M, MdhBmdp<U>> for TraceRecorder<'_, M> {
+    fn on_step(&mut self, step: &Step<'_, M, MdhBmdp<U>>) -> Result<(), SimError> {
+        *self
+            .counts
+            .entry(self.labels.action_label(step.action))
+            .or_default() += 1;
+        if !self.enabled {
+            return Ok(());
+        }
+        let t = step.belief.t();
+        let root = step
+            .plan
+            .root
+            .iter()
+            .map(|r| RootStat {
+                action: self.labels.action_label(&r.action),
+                n: r.visits,
+                // An unvisited action's Q may be the planner's -inf/NaN sentinel: record it as 0
+                // with its visit count 0 so the trace stays valid JSON.
+                q: if r.q.is_finite() { r.q } else { 0.0 },
+            })
+            .collect();
+        self.steps.push(StepRecord {
+            t,
+            action: self.labels.action_label(step.action),
+            observation: self.labels.observation_summary(step.observation),
+            base_reward: step.reward,
+            hypothesis_probs: step.next_belief.hypothesis_probs(),
+            root,
+            queries: step.plan.queries,
+            plan_time_s: step.plan.elapsed.as_secs_f64(),
+            plan_change: self.labels.plan_change(t, step.action),
+            recoveries: step.update.recoveries.len(),
+        });
+        Ok(())
     }
 }
 
@@ -108,9 +158,109 @@ where
 /// How an episode's planner sees the real belief: as it is, or reduced for the tree.
 pub(crate) type RootReduction<'a, B> = Option<&'a dyn Fn(&JointBelief<B>) -> JointBelief<B>>;
 
-/// Runs one episode of `bmdp` with the spec's planner: the true world is the true hypothesis'
-/// model (fixed by the config or drawn from the prior with the episode's seed). With `reduce`,
-/// every plan starts from the reduced real belief.
+/// The rollout policy of a config's `rollout`: uniformly random or one fixed action.
+#[derive(Debug, Clone)]
+pub(crate) enum LeafPolicy<A> {
+    /// `{"type": "random"}`.
+    Random(RandomPolicy),
+    /// `{"type": "fixed", "action": i}`.
+    Fixed(FixedPolicy<A>),
+}
+
+impl<P: Pomdp + ?Sized> RolloutPolicy<P> for LeafPolicy<P::Action>
+where
+    P::Action: Clone,
+{
+    fn action<R: mdh_core::rand::Rng + ?Sized>(
+        &mut self,
+        pomdp: &P,
+        s: &P::State,
+        rng: &mut R,
+    ) -> P::Action {
+        match self {
+            Self::Random(p) => p.action(pomdp, s, rng),
+            Self::Fixed(p) => p.action(pomdp, s, rng),
+        }
+    }
+
+    fn closed_form_value(&self, pomdp: &P, s: &P::State, depth: usize) -> Option<f64> {
+        match self {
+            Self::Random(p) => p.closed_form_value(pomdp, s, depth),
+            Self::Fixed(p) => p.closed_form_value(pomdp, s, depth),
+        }
+    }
+}
+
+/// The leaf value estimate of a config's `rollout`, for any tree search: a rollout `R` (DPW's
+/// `StateRollout`, POMCPOW's `FoRollout`, over a [`LeafPolicy`]) or a constant. Each arm does
+/// exactly what the type it wraps does, so a search's random draws are those of that type.
+#[derive(Debug, Clone)]
+pub(crate) enum Leaf<R> {
+    /// A rollout with the config's policy.
+    Rollout(R),
+    /// `{"type": "constant", "value": v}`.
+    Constant(ConstantValue),
+}
+
+impl<R> Leaf<R> {
+    /// The leaf value of `rollout` for the problem `world`, with `wrap` turning the policy into
+    /// the search's rollout.
+    fn new<P: Pomdp>(
+        world: &P,
+        rollout: &RolloutConfig,
+        wrap: impl FnOnce(LeafPolicy<P::Action>) -> R,
+    ) -> mdh_core::Result<Self> {
+        Ok(match rollout {
+            RolloutConfig::Random {} => Self::Rollout(wrap(LeafPolicy::Random(RandomPolicy))),
+            RolloutConfig::Fixed { action } => Self::Rollout(wrap(LeafPolicy::Fixed(FixedPolicy(
+                nth_action(world, *action)?,
+            )))),
+            RolloutConfig::Constant { value } => Self::Constant(ConstantValue(*value)),
+        })
+    }
+}
+
+impl<M: Mdp + ?Sized, R: ValueEstimate<M>> ValueEstimate<M> for Leaf<R> {
+    fn estimate<G: mdh_core::rand::Rng + ?Sized>(
+        &mut self,
+        mdp: &M,
+        s: &M::State,
+        depth: usize,
+        rng: &mut G,
+    ) -> mdh_core::Result<f64> {
+        match self {
+            Self::Rollout(r) => r.estimate(mdp, s, depth, rng),
+            Self::Constant(c) => ValueEstimate::<M>::estimate(c, mdp, s, depth, rng),
+        }
+    }
+}
+
+impl<P: Pomdp + ?Sized, R: StateEstimate<P>> StateEstimate<P> for Leaf<R> {
+    fn estimate<G: mdh_core::rand::Rng + ?Sized>(
+        &mut self,
+        pomdp: &P,
+        s: &P::State,
+        depth: usize,
+        rng: &mut G,
+    ) -> mdh_core::Result<f64> {
+        match self {
+            Self::Rollout(r) => r.estimate(pomdp, s, depth, rng),
+            Self::Constant(c) => StateEstimate::<P>::estimate(c, pomdp, s, depth, rng),
+        }
+    }
+}
+
+/// The POMCPOW-style planner's arm of [`plan_episode`]: only for models with an observation
+/// likelihood (`ObservationModel`), which it weights its particles by.
+type PomcpowArm<U> = fn(
+    &mut Episode<'_, U>,
+    &MdhBmdp<U>,
+    &PomcpowOptions,
+    RootReduction<'_, <U as Updater>::Belief>,
+) -> Result<(), ExperimentError>;
+
+/// Runs one episode of `bmdp` with the spec's planner, for models with an observation
+/// likelihood (every planner).
 pub(crate) fn run_bmdp<U: Updater>(
     bmdp: &MdhBmdp<U>,
     job: &Job<'_, U::Model>,
@@ -119,32 +269,12 @@ pub(crate) fn run_bmdp<U: Updater>(
 where
     U::Model: ObservationModel + Clone,
 {
-    let PlannerConfig::Pomcpow(o) = &job.spec.config.planner else {
-        return run_bmdp_without_likelihood(bmdp, job, reduce);
-    };
-    let cfg = o.search.clone();
-    let mut episode = Episode::new(bmdp, job)?;
-    match &o.rollout {
-        RolloutConfig::Random {} => {
-            let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(RandomPolicy))?;
-            episode.run(&mut p.for_bmdp(bmdp), reduce)?
-        }
-        RolloutConfig::Fixed { action } => {
-            let a = nth_action(episode.world, *action)?;
-            let p = MdhPomcpow::from_bmdp(bmdp, cfg, FoRollout(FixedPolicy(a)))?;
-            episode.run(&mut p.for_bmdp(bmdp), reduce)?
-        }
-        RolloutConfig::Constant { value } => {
-            let p = MdhPomcpow::from_bmdp(bmdp, cfg, ConstantValue(*value))?;
-            episode.run(&mut p.for_bmdp(bmdp), reduce)?
-        }
-    };
-    episode.finish()
+    plan_episode(bmdp, job, reduce, Some(pomcpow_arm::<U>))
 }
 
-/// [`run_bmdp`] for models without an observation likelihood (`ObservationModel`): every planner
-/// but the POMCPOW-style one, which weights its particles by that likelihood (validation names
-/// `planner.type` before a run starts; this error is the guard behind it).
+/// [`run_bmdp`] for models without an observation likelihood: every planner but the
+/// POMCPOW-style one (validation names `planner.type` before a run starts; the error here is the
+/// guard behind it).
 pub(crate) fn run_bmdp_without_likelihood<U: Updater>(
     bmdp: &MdhBmdp<U>,
     job: &Job<'_, U::Model>,
@@ -153,41 +283,59 @@ pub(crate) fn run_bmdp_without_likelihood<U: Updater>(
 where
     U::Model: Clone,
 {
+    plan_episode(bmdp, job, reduce, None)
+}
+
+fn pomcpow_arm<U: Updater>(
+    episode: &mut Episode<'_, U>,
+    bmdp: &MdhBmdp<U>,
+    o: &PomcpowOptions,
+    reduce: RootReduction<'_, U::Belief>,
+) -> Result<(), ExperimentError>
+where
+    U::Model: ObservationModel + Clone,
+{
+    let leaf = Leaf::new(episode.world, &o.rollout, FoRollout)?;
+    let p = MdhPomcpow::from_bmdp(bmdp, o.search.clone(), leaf)?;
+    episode.run(&mut p.for_bmdp(bmdp), reduce)
+}
+
+/// The one place that turns the spec's planner config into a planner of `bmdp` and runs the
+/// episode with it (the true world is the true hypothesis' model, fixed by the config or drawn
+/// from the prior with the episode's seed; with `reduce`, every plan starts from the reduced real
+/// belief). Adding a planner is one arm here.
+fn plan_episode<U: Updater>(
+    bmdp: &MdhBmdp<U>,
+    job: &Job<'_, U::Model>,
+    reduce: RootReduction<'_, U::Belief>,
+    pomcpow: Option<PomcpowArm<U>>,
+) -> Result<EpisodeOutput, ExperimentError>
+where
+    U::Model: Clone,
+{
     let mut episode = Episode::new(bmdp, job)?;
     let world = episode.world;
-    match &job.spec.config.planner {
+    match &job.spec.planner {
         PlannerConfig::Random {} => episode.run(&mut RandomPlanner::new(bmdp), reduce)?,
         PlannerConfig::Fixed { action } => {
             episode.run(&mut FixedPlanner::new(nth_action(world, *action)?), reduce)?
         }
         PlannerConfig::Dpw(o) => {
-            let cfg = o.search.clone();
-            match &o.rollout {
-                RolloutConfig::Random {} => episode.run(
-                    &mut Dpw::new(bmdp, cfg, StateRollout(RandomPolicy))?,
-                    reduce,
-                )?,
-                RolloutConfig::Fixed { action } => {
-                    let a = nth_action(world, *action)?;
-                    episode.run(
-                        &mut Dpw::new(bmdp, cfg, StateRollout(FixedPolicy(a)))?,
-                        reduce,
-                    )?
-                }
-                RolloutConfig::Constant { value } => {
-                    episode.run(&mut Dpw::new(bmdp, cfg, ConstantValue(*value))?, reduce)?
-                }
+            let leaf = Leaf::new(world, &o.rollout, StateRollout)?;
+            episode.run(&mut Dpw::new(bmdp, o.search.clone(), leaf)?, reduce)?
+        }
+        PlannerConfig::Pomcpow(o) => match pomcpow {
+            Some(arm) => arm(&mut episode, bmdp, o, reduce)?,
+            None => {
+                return Err(ConfigError::new(
+                    "planner.type",
+                    "\"pomcpow\"",
+                    "needs the problem's observation likelihood (ObservationModel), which this \
+                     belief's model does not provide",
+                )
+                .into());
             }
-        }
-        PlannerConfig::Pomcpow(_) => {
-            return Err(ConfigError::new(
-                "planner.type",
-                "\"pomcpow\"",
-                "needs the problem's observation likelihood (ObservationModel), which this \
-                 belief's model does not provide",
-            )
-            .into());
-        }
+        },
     };
     episode.finish()
 }
@@ -280,7 +428,7 @@ fn nth_action<P: Pomdp>(p: &P, i: usize) -> mdh_core::Result<P::Action> {
 
 /// Runs one unit of `spec` and returns its record.
 pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
-    let seed = unit_seed(spec.config.seed, unit);
+    let seed = unit_seed(spec.seed, unit);
     let setup = EpisodeSetup {
         seed,
         max_steps: spec.max_steps,
@@ -289,7 +437,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
     let start = std::time::Instant::now();
     let (metrics, trace, action_counts) = spec
         .problem
-        .run_episode(spec, unit.point, setup, spec.config.record_trace)
+        .run_episode(spec, unit.point, setup, spec.record_trace)
         .map_err(|e| ExperimentError::Run {
             point: unit.point,
             run: unit.run,
@@ -310,7 +458,7 @@ pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
     };
     // What is stored must read back: a value that overflowed (JSON writes it as null) or an
     // impossible index fails the run here, naming the field, instead of reaching runs.jsonl.
-    crate::store::check_record(spec, &record).map_err(|why| ExperimentError::Run {
+    check_record(spec, &record).map_err(|why| ExperimentError::Run {
         point: unit.point,
         run: unit.run,
         source: Box::new(ExperimentError::Mismatch(format!(

@@ -2,9 +2,10 @@
 //! (one JSON line per finished run, flushed after each), reading them back with torn-line repair,
 //! checking them against a spec, and the per-file writer lock.
 
-use crate::ExperimentError;
-use crate::config::Spec;
+use crate::error::ExperimentError;
+use crate::files::check_regular;
 use crate::record::RunRecord;
+use crate::spec::{Spec, check_record};
 use mdh_sim::{RunObserver, Shard, Unit};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -21,22 +22,6 @@ pub fn shard_file_name(shard: Shard) -> String {
     } else {
         format!("runs-shard-{}-of-{}.jsonl", shard.index, shard.count)
     }
-}
-
-/// Writes `text` to `path` through a temporary file and a rename, so a reader never sees half a
-/// file. The temporary name is per process: shards of a cluster job may write the same file.
-pub fn write_atomic(path: &Path, text: &str) -> Result<(), ExperimentError> {
-    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
-    std::fs::write(&tmp, text).map_err(|e| ExperimentError::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| ExperimentError::io(path, e))
-}
-
-/// Writes each `(path, text)` with [`write_atomic`] and returns the paths, in order.
-pub fn write_all(files: Vec<(PathBuf, String)>) -> Result<Vec<PathBuf>, ExperimentError> {
-    files
-        .into_iter()
-        .map(|(path, text)| write_atomic(&path, &text).map(|()| path))
-        .collect()
 }
 
 /// A runs file opened for appending and locked against a second writer (an advisory lock that
@@ -102,19 +87,6 @@ impl RunObserver<RunRecord, ExperimentError> for LockedRuns {
 /// The start of every line `runs.jsonl` holds (the first field of a serialised [`RunRecord`]): a
 /// last line that is a prefix of a record starts with (a prefix of) it.
 const RECORD_START: &[u8] = b"{\"config_hash\":\"";
-
-/// Refuses a path that exists but is not a regular file (a FIFO would block a reader, a device
-/// such as `/dev/zero` would be read until memory runs out), naming it.
-pub fn check_regular(path: &Path) -> Result<(), ExperimentError> {
-    match std::fs::metadata(path) {
-        Ok(m) if !m.is_file() => Err(ExperimentError::Mismatch(format!(
-            "{} is not a regular file (a folder, a pipe, a device or a link to one): mdh reads \
-             and writes only regular files; move it away",
-            path.display()
-        ))),
-        _ => Ok(()),
-    }
-}
 
 /// What [`scan_runs`] found in a runs file.
 #[derive(Debug, Clone, Default)]
@@ -292,135 +264,6 @@ impl Located {
             format!("{}, line {}", self.file.display(), self.line)
         }
     }
-}
-
-/// Checks a record's content against the spec it claims to belong to (by its hash): its sweep
-/// point, label, reward, weight and seed; the true hypothesis and every hypothesis index and
-/// probability vector against the number of hypotheses; the step counts against the step limit
-/// and the trace; every number finite. Returns the first problem found, naming the field.
-pub fn check_record(spec: &Spec, r: &RunRecord) -> Result<(), String> {
-    let n = spec.hypotheses;
-    let Some(p) = spec.points.get(r.point) else {
-        return Err(format!(
-            "point = {} is outside the config's {} sweep points",
-            r.point,
-            spec.points.len()
-        ));
-    };
-    if r.reward != p.reward || r.weight.to_bits() != p.weight.to_bits() || r.label != p.label() {
-        return Err(format!(
-            "reward {} w={} (label {:?}) is not sweep point {}'s ({})",
-            r.reward,
-            r.weight,
-            r.label,
-            r.point,
-            p.label()
-        ));
-    }
-    let seed = mdh_sim::unit_seed(spec.config.seed, r.unit());
-    if r.seed != seed {
-        return Err(format!(
-            "seed = {} is not the unit's seed {seed} (from the config's seed)",
-            r.seed
-        ));
-    }
-    let m = &r.metrics;
-    if m.true_hypothesis >= n {
-        return Err(format!(
-            "metrics.true_hypothesis = {} must be below the number of hypotheses ({n})",
-            m.true_hypothesis
-        ));
-    }
-    if let Some(h) = spec.true_hypothesis
-        && m.true_hypothesis != h
-    {
-        return Err(format!(
-            "metrics.true_hypothesis = {} but the config fixes it to {h}",
-            m.true_hypothesis
-        ));
-    }
-    if m.steps > spec.max_steps {
-        return Err(format!(
-            "metrics.steps = {} is beyond the config's step limit {}",
-            m.steps, spec.max_steps
-        ));
-    }
-    if m.plan_changes > m.steps {
-        return Err(format!(
-            "metrics.plan_changes = {} is more than its {} steps",
-            m.plan_changes, m.steps
-        ));
-    }
-    let probs = |field: &str, v: &[f64]| -> Result<(), String> {
-        if v.len() != n {
-            return Err(format!(
-                "{field} has {} probabilities, the config {n} hypotheses",
-                v.len()
-            ));
-        }
-        match v
-            .iter()
-            .position(|x| !(x.is_finite() && (0.0..=1.0 + 1e-9).contains(x)))
-        {
-            Some(i) => Err(format!("{field}[{i}] = {} is not a probability", v[i])),
-            None => Ok(()),
-        }
-    };
-    let finite = |field: &str, x: f64| -> Result<(), String> {
-        if x.is_finite() {
-            Ok(())
-        } else {
-            Err(format!("{field} = {x} is not finite"))
-        }
-    };
-    probs("metrics.final_probs", &m.final_probs)?;
-    if let Some(v) = &m.probs_at_decision {
-        probs("metrics.probs_at_decision", v)?;
-    }
-    finite("metrics.discounted_base_reward", m.discounted_base_reward)?;
-    finite("metrics.total_base_reward", m.total_base_reward)?;
-    finite("metrics.mean_queries", m.mean_queries)?;
-    finite("metrics.mean_plan_time_s", m.mean_plan_time_s)?;
-    if let Some(d) = &m.decision {
-        if d.hypothesis >= n {
-            return Err(format!(
-                "metrics.decision.hypothesis = {} must be below the number of hypotheses ({n})",
-                d.hypothesis
-            ));
-        }
-        if d.t > m.steps {
-            return Err(format!(
-                "metrics.decision.t = {} is after the episode's {} steps",
-                d.t, m.steps
-            ));
-        }
-        finite("metrics.decision.probability", d.probability)?;
-    }
-    let want = if spec.config.record_trace { m.steps } else { 0 };
-    if r.trace.len() != want {
-        return Err(format!(
-            "trace has {} steps, expected {want} (metrics.steps {}, record_trace {})",
-            r.trace.len(),
-            m.steps,
-            spec.config.record_trace
-        ));
-    }
-    for (k, s) in r.trace.iter().enumerate() {
-        probs(&format!("trace[{k}].hypothesis_probs"), &s.hypothesis_probs)?;
-        finite(&format!("trace[{k}].base_reward"), s.base_reward)?;
-        finite(&format!("trace[{k}].plan_time_s"), s.plan_time_s)?;
-        if let Some(q) = s.root.iter().find(|q| !q.q.is_finite()) {
-            return Err(format!("trace[{k}].root: q = {} is not finite", q.q));
-        }
-    }
-    let taken: usize = r.action_counts.values().sum();
-    if !r.action_counts.is_empty() && taken != m.steps {
-        return Err(format!(
-            "action_counts add up to {taken} actions, but the episode took {} steps",
-            m.steps
-        ));
-    }
-    finite("wall_time_s", r.wall_time_s)
 }
 
 /// Checks records (each with where it came from) against the spec (hash, then content: see

@@ -9,9 +9,9 @@
 //! 4. `tradeoff.svg`: base reward against success in time, one point per sweep point: how a user
 //!    picks `w`.
 
-use crate::config::Spec;
 use crate::record::RunRecord;
-use crate::results::{MeanSem, SummaryRow};
+use crate::reports::results::{MeanSem, SummaryRow};
+use crate::spec::Spec;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -572,7 +572,7 @@ pub fn write_plots(
     spec: &Spec,
     rows: &[SummaryRow],
     records: &[RunRecord],
-) -> Result<Vec<PathBuf>, crate::ExperimentError> {
+) -> Result<Vec<PathBuf>, crate::error::ExperimentError> {
     let mut out = vec![
         (
             folder.join("decision.svg"),
@@ -592,7 +592,7 @@ pub fn write_plots(
             ));
         }
     }
-    crate::store::write_all(out)
+    crate::files::write_all(out)
 }
 
 #[cfg(test)]

@@ -16,10 +16,10 @@
 //! (docs/experiments/vdptrack.md, the in-tree particle budget), one line with error bars per
 //! series against a numeric setting.
 
-use crate::config::Spec;
-use crate::plots::{COLORS, Chart, hypothesis_trace, mean_true_probability};
 use crate::record::RunRecord;
-use crate::results::MeanSem;
+use crate::reports::plots::{COLORS, Chart, hypothesis_trace, mean_true_probability};
+use crate::reports::results::MeanSem;
+use crate::spec::Spec;
 use mdh_core::HypothesisRewardKind;
 
 /// The sweep points of `kind` (and the `none` point as `w = 0`), sorted by weight.
@@ -283,9 +283,9 @@ pub fn write_figures(
     spec: &Spec,
     records: &[RunRecord],
     out: &std::path::Path,
-) -> Result<Vec<std::path::PathBuf>, crate::ExperimentError> {
+) -> Result<Vec<std::path::PathBuf>, crate::error::ExperimentError> {
     use mdh_core::HypothesisRewardKind as K;
-    std::fs::create_dir_all(out).map_err(|e| crate::ExperimentError::io(out, e))?;
+    std::fs::create_dir_all(out).map_err(|e| crate::error::ExperimentError::io(out, e))?;
     let name = &spec.config.name;
     let mut panels: Vec<(String, String)> = Vec::new();
     for kind in [K::ResolutionTime, K::NegativeEntropy] {
@@ -336,7 +336,7 @@ pub fn write_figures(
             ));
         }
     }
-    crate::store::write_all(
+    crate::files::write_all(
         panels
             .into_iter()
             .map(|(f, svg)| (out.join(f), svg))
@@ -349,7 +349,7 @@ pub struct Compared {
     /// The experiment's name (its config's `name`).
     pub name: String,
     /// Its summary rows, one per sweep point.
-    pub rows: Vec<crate::SummaryRow>,
+    pub rows: Vec<crate::reports::results::SummaryRow>,
 }
 
 /// `compare.md`, `compare.csv`, `compare-success.svg` and `compare-base-reward.svg` in `out`: one
@@ -359,12 +359,12 @@ pub struct Compared {
 pub fn write_comparison(
     experiments: &[Compared],
     out: &std::path::Path,
-) -> Result<Vec<std::path::PathBuf>, crate::ExperimentError> {
-    std::fs::create_dir_all(out).map_err(|e| crate::ExperimentError::io(out, e))?;
-    let labelled: Vec<crate::SummaryRow> = experiments
+) -> Result<Vec<std::path::PathBuf>, crate::error::ExperimentError> {
+    std::fs::create_dir_all(out).map_err(|e| crate::error::ExperimentError::io(out, e))?;
+    let labelled: Vec<crate::reports::results::SummaryRow> = experiments
         .iter()
         .flat_map(|e| {
-            e.rows.iter().map(|r| crate::SummaryRow {
+            e.rows.iter().map(|r| crate::reports::results::SummaryRow {
                 label: format!("{}: {}", e.name, r.label),
                 ..r.clone()
             })
@@ -377,7 +377,7 @@ pub fn write_comparison(
             .map(|e| format!("`{}`", e.name))
             .collect::<Vec<_>>()
             .join(", "),
-        crate::results::table(&labelled)
+        crate::reports::results::table(&labelled)
     );
     // The groups: every sweep point label, in the order first met.
     let mut groups: Vec<String> = Vec::new();
@@ -386,7 +386,7 @@ pub fn write_comparison(
             groups.push(r.label.clone());
         }
     }
-    let bars = |f: &dyn Fn(&crate::SummaryRow) -> MeanSem| -> Vec<BarSeries> {
+    let bars = |f: &dyn Fn(&crate::reports::results::SummaryRow) -> MeanSem| -> Vec<BarSeries> {
         experiments
             .iter()
             .map(|e| BarSeries {
@@ -403,7 +403,7 @@ pub fn write_comparison(
         ("compare.md".to_string(), md),
         (
             "compare.csv".to_string(),
-            crate::results::to_csv(&labelled)?,
+            crate::reports::results::to_csv(&labelled)?,
         ),
         (
             "compare-success.svg".to_string(),
@@ -411,7 +411,7 @@ pub fn write_comparison(
                 "success in time (binomial SE)",
                 "success in time %",
                 &groups,
-                &bars(&crate::results::success_in_time),
+                &bars(&crate::reports::results::success_in_time),
             ),
         ),
         (
@@ -424,7 +424,7 @@ pub fn write_comparison(
             ),
         ),
     ];
-    crate::store::write_all(
+    crate::files::write_all(
         files
             .into_iter()
             .map(|(f, text)| (out.join(f), text))

@@ -1,9 +1,10 @@
 //! Summaries of the runs of each sweep point (`summary.csv`, `summary.md`) and the comparison with
 //! published results (a problem's [`Reference`], e.g. the paper's Table 1).
 
-use crate::ExperimentError;
-use crate::config::{Spec, point_label};
+use crate::error::ExperimentError;
 use crate::record::RunRecord;
+use crate::reference::Reference;
+use crate::spec::{Spec, point_label};
 use mdh_core::HypothesisRewardKind;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -431,33 +432,6 @@ pub fn table(rows: &[SummaryRow]) -> String {
     s
 }
 
-/// One published result row to compare with: a (reward, w) sweep point's mean (SEM) figures.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ReferenceRow {
-    /// Reward kind.
-    pub reward: HypothesisRewardKind,
-    /// Weight `w`.
-    pub weight: f64,
-    /// Base reward mean and SEM.
-    pub base_reward: (f64, f64),
-    /// Steps to decide mean and SEM (`None`: n/a).
-    pub steps_to_decide: Option<(f64, f64)>,
-    /// Success in time, percent.
-    pub success_in_time_pct: f64,
-    /// Success late, percent.
-    pub success_late_pct: f64,
-}
-
-/// Published results of a problem (e.g. the paper's Table 1 rows), printed beside ours by
-/// `--compare paper`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Reference {
-    /// Where the rows come from (e.g. `the paper's Table 1`).
-    pub source: &'static str,
-    /// The rows.
-    pub rows: &'static [ReferenceRow],
-}
-
 /// Our rows beside the reference rows: each reference row, then ours for the same (reward, w) if
 /// the sweep has it, with the base-reward difference in combined SEMs.
 pub fn compare(reference: &Reference, rows: &[SummaryRow]) -> String {
@@ -581,6 +555,7 @@ fn sample_row() -> SummaryRow {
 #[cfg(test)]
 mod compare_tests {
     use super::*;
+    use crate::reference::ReferenceRow;
 
     #[test]
     fn comparison_reports_the_difference_in_combined_sems() {
