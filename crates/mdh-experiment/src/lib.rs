@@ -1,17 +1,24 @@
 //! The experiment layer of mdh: JSON config -> sweep over the hypothesis reward and its weight
 //! `w` -> runs -> tables and plots, for any problem that has a [`Problem`] adapter.
 //!
-//! * [`config`]: the config schema (serde, unknown fields rejected at every level) and its
-//!   validation into a [`Spec`]; the library's own config types (`DpwConfig`,
-//!   `ParticleFilterConfig`, `UkfConfig`, the reward kind) sit inside it and are checked by their
-//!   own `validate`.
-//! * [`problem`]: the [`Problem`] adapter trait, the [`Beliefs`] a problem declares, and the
-//!   [`Registry`] of problems a config can name.
-//! * [`run`]: one (sweep point, run) unit: the MDH-BMDP and the planner built from the spec and
-//!   run through `mdh_sim::simulate` with the decision-metrics and trace observers.
-//! * [`store`]: the output folder (`config.json`, `runs*.jsonl`), resume, locks, merge.
-//! * [`results`], [`plots`] and [`figures`]: `summary.csv`, `summary.md`, comparisons with
-//!   published results, SVG plots, and the panels of the paper's Figures 2 and 3.
+//! The modules are layers, each importing only from the ones before it (the order
+//! `docs/ARCHITECTURE.md` lists and a workspace test checks):
+//!
+//! * [`error`], [`files`]: the errors (a [`ConfigError`] names its field) and whole-file writes.
+//! * [`schema`]: the config as serde types (unknown fields rejected at every level, duplicate keys
+//!   refused), and its hash; the library's own config types (`DpwConfig`,
+//!   `ParticleFilterConfig`, `UkfConfig`, the reward kind) sit inside it.
+//! * [`mod@reference`], [`record`]: published rows a problem declares; what `runs.jsonl` holds.
+//! * [`spec`]: the one resolve, [`Config::validate`] into a typed [`Spec`] (each library config
+//!   checked by its own `validate`, the problem's belief bound), and the [`Registry`].
+//! * [`run`]: one (sweep point, run) unit: the planner the spec names (one dispatch) run through
+//!   `mdh_sim::simulate` with the decision-metrics and trace observers.
+//! * [`problem`]: the [`Problem`] adapter trait and the [`Beliefs`] a problem declares.
+//! * [`store`]: the output folder's runs files, resume, locks, merge's reading.
+//! * [`reports`]: `summary.csv`, `summary.md`, comparisons with published results
+//!   ([`reports::results`]), SVG plots ([`reports::plots`]), the panels of the paper's Figures 2
+//!   and 3 and comparisons across folders ([`reports::figures`]).
+//! * [`folder`]: an output folder's commands ([`run_experiment`], [`merge`], [`report`]).
 //! * [`cli`]: the `mdh` command line over any registry ([`cli::main_with`]), so an outside crate
 //!   gets `run`, `check`, `merge` and `report` for its own problems.
 //!

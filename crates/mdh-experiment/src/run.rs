@@ -1,8 +1,8 @@
 //! One unit of an experiment: the MDH-BMDP a problem's belief builds, the planner the spec
 //! names, run through mdh-sim's loop with the decision-metrics and trace observers.
 //!
-//! [`plan_episode`] is the one place that turns a planner config into a planner: one arm per
-//! planner, each with one leaf value estimate ([`Leaf`]) whatever the rollout config.
+//! `plan_episode` is the one place that turns a planner config into a planner: one arm per
+//! planner, each with one leaf value estimate (`Leaf`) whatever the rollout config.
 
 use crate::error::{ConfigError, ExperimentError};
 use crate::record::{ActionCounts, EpisodeOutput, RootStat, RunRecord, StepRecord};
