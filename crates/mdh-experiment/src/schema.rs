@@ -4,6 +4,7 @@
 
 use crate::error::{ConfigError, ExperimentError};
 use mdh_belief::{ParticleFilterConfig, UkfConfig};
+use mdh_core::HypothesisRewardKind;
 use mdh_planner::{DpwConfig, MdhPomcpowConfig};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -172,12 +173,66 @@ pub struct DecisionConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SweepEntry {
-    /// `"none"`, `"entropy"` (negative entropy) or `"resolution_time"` (checked by
-    /// [`Config::validate`], which names the entry).
-    pub reward: String,
+    /// `"none"`, `"entropy"` (negative entropy) or `"resolution_time"` (an unknown name is an
+    /// error naming the entry's `reward`, e.g. `sweep[1].reward`).
+    #[serde(deserialize_with = "reward_name")]
+    pub reward: HypothesisRewardKind,
     /// The weights `w` (finite, `>= 0`); omit for `"none"`.
     #[serde(default)]
     pub weights: Vec<f64>,
+}
+
+/// Marks an unknown reward name's error message (value and reason), so that the sweep's parse
+/// can name the entry it is in.
+const UNKNOWN_REWARD: char = '\u{1}';
+
+/// A reward kind by its config name (`HypothesisRewardKind`'s `FromStr`: an unknown name is an
+/// error listing the names).
+fn reward_name<'de, D: serde::Deserializer<'de>>(d: D) -> Result<HypothesisRewardKind, D::Error> {
+    use serde::de::Error as _;
+    let name = String::deserialize(d)?;
+    name.parse().map_err(|e| {
+        let e = ConfigError::from_core("", mdh_core::Error::from(e));
+        D::Error::custom(format!(
+            "{UNKNOWN_REWARD}{}{UNKNOWN_REWARD}{}",
+            e.value, e.reason
+        ))
+    })
+}
+
+/// The `sweep` field: as [`field`], but an unknown reward name is named by its entry
+/// (`sweep[i].reward`).
+fn sweep_field(
+    map: &mut serde_json::Map<String, serde_json::Value>,
+) -> Result<Option<Vec<SweepEntry>>, ConfigError> {
+    let raw = map.get("sweep").cloned();
+    field(map, "sweep").map_err(|err| {
+        let unknown = |msg: &str| -> Option<(String, String)> {
+            let (value, reason) = msg
+                .strip_prefix(UNKNOWN_REWARD)?
+                .split_once(UNKNOWN_REWARD)?;
+            Some((value.to_string(), reason.to_string()))
+        };
+        if unknown(&err.reason).is_none() {
+            return err;
+        }
+        let Some(serde_json::Value::Array(entries)) = raw else {
+            return err;
+        };
+        entries
+            .into_iter()
+            .enumerate()
+            .find_map(|(i, v)| {
+                let e = serde_json::from_value::<SweepEntry>(v).err()?;
+                let (value, reason) = unknown(&e.to_string())?;
+                Some(ConfigError::new(
+                    format!("sweep[{i}].reward"),
+                    value,
+                    reason,
+                ))
+            })
+            .unwrap_or(err)
+    })
 }
 
 /// The leaf value estimate of the tree search.
@@ -519,7 +574,7 @@ impl Config {
                 "decision",
                 "{\"eps\": .., \"tau\": ..}",
             )?,
-            sweep: required(field(m, "sweep")?, "sweep", "a list of hypothesis rewards")?,
+            sweep: required(sweep_field(m)?, "sweep", "a list of hypothesis rewards")?,
             planner: required(field(m, "planner")?, "planner", "the planner")?,
             runs: required(field(m, "runs")?, "runs", "runs per sweep point")?,
             seed: required(field(m, "seed")?, "seed", "the master seed")?,

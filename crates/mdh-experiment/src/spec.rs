@@ -306,9 +306,7 @@ impl Config {
         let mut index: std::collections::HashMap<(HypothesisRewardKind, u64), usize> =
             std::collections::HashMap::new();
         for (i, e) in c.sweep.iter().enumerate() {
-            let kind: HypothesisRewardKind = e.reward.parse().map_err(|err| {
-                ConfigError::from_core(format!("sweep[{i}]"), mdh_core::Error::from(err))
-            })?;
+            let kind = e.reward;
             let weights = if kind == HypothesisRewardKind::None {
                 if e.weights.iter().any(|w| *w != 0.0) {
                     return Err(ConfigError::new(
@@ -358,7 +356,7 @@ impl Config {
                     return Err(ConfigError::new(
                         at,
                         if kind == HypothesisRewardKind::None {
-                            format!("{:?}", e.reward)
+                            format!("{:?}", kind.name())
                         } else {
                             w.to_string()
                         },
