@@ -77,6 +77,10 @@ fn manifest(path: &Path) -> (String, BTreeSet<String>, BTreeSet<String>) {
     (name, normal, dev)
 }
 
+/// The rule of a crate without a line of its own under `problems/`, and the name that stands
+/// for every crate there in a list.
+const PROBLEMS: &str = "problems/*";
+
 fn workspace_manifests() -> Vec<PathBuf> {
     let mut out = Vec::new();
     for dir in ["crates", "problems"] {
@@ -98,17 +102,42 @@ fn every_crate_depends_only_on_what_the_architecture_allows() {
     let rules = rules();
     let manifests = workspace_manifests();
     let crates: BTreeSet<String> = manifests.iter().map(|m| manifest(m).0).collect();
+    let problem_dir = root().join("problems");
+    let problem_crates: BTreeSet<String> = manifests
+        .iter()
+        .filter(|m| m.starts_with(&problem_dir))
+        .map(|m| manifest(m).0)
+        .collect();
+    // `problems/*` in a list stands for every problem crate.
+    let expand = |set: &BTreeSet<String>| -> BTreeSet<String> {
+        set.iter()
+            .flat_map(|d| {
+                if d == PROBLEMS {
+                    problem_crates.iter().cloned().collect::<Vec<_>>()
+                } else {
+                    vec![d.clone()]
+                }
+            })
+            .collect()
+    };
     let mut problems = Vec::new();
     for m in &manifests {
         let (name, normal, dev) = manifest(m);
-        let Some((allowed, dev_extra)) = rules.get(&name) else {
+        let rule = rules.get(&name).or_else(|| {
+            m.starts_with(&problem_dir)
+                .then(|| rules.get(PROBLEMS))
+                .flatten()
+        });
+        let Some((allowed, dev_extra)) = rule else {
             problems.push(format!(
-                "{name} ({}) has no line in docs/ARCHITECTURE.md",
+                "{name} ({}) has no line in docs/ARCHITECTURE.md: add `- `{name}`: <the \
+                 workspace crates it may depend on>` to its \"Allowed dependencies\"",
                 m.display()
             ));
             continue;
         };
         let Some(allowed) = allowed else { continue };
+        let (allowed, dev_extra) = (expand(allowed), expand(dev_extra));
         for d in normal.iter().filter(|d| crates.contains(*d)) {
             if !allowed.contains(d) {
                 problems.push(format!("{name} depends on {d}, which it must not"));
@@ -124,7 +153,7 @@ fn every_crate_depends_only_on_what_the_architecture_allows() {
     }
     // Every line names a real crate (a renamed crate must be renamed in the docs too).
     for name in rules.keys() {
-        if !crates.contains(name) {
+        if name != PROBLEMS && !crates.contains(name) {
             problems.push(format!(
                 "docs/ARCHITECTURE.md names {name}, which is not a crate"
             ));

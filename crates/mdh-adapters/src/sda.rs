@@ -1,7 +1,7 @@
 //! SDA (experiment 2 of the paper): hypotheses on the OOI's ballistic coefficient, GM-UKF (or an
 //! MM-PF), a nominal tasking plan whose changes are counted.
 
-use mdh_core::{DecisionRule, HypothesisRewardKind as Kind, Pomdp};
+use mdh_core::{DecisionRule, HypothesisRewardKind as Kind};
 use mdh_experiment::{Beliefs, ConfigError, Problem, ProblemFacts, Reference, ReferenceRow};
 use sda::{Sda, SdaAction, SdaObservation, SdaParams};
 use serde::{Deserialize, Serialize};
@@ -68,12 +68,7 @@ impl Problem for SdaProblem {
             .map_err(|e| crate::param_error("problem.params", e))?;
         let models =
             Sda::hypotheses(&c.params).map_err(|e| crate::param_error("problem.params", e))?;
-        let actions = models[0].actions().as_slice().map_or(0, <[SdaAction]>::len);
-        Ok(ProblemFacts {
-            hypotheses: models.len(),
-            actions,
-            horizon: c.params.horizon_steps,
-        })
+        Ok(ProblemFacts::of(&models, c.params.horizon_steps))
     }
 
     fn hypotheses(&self, c: &SdaConfig) -> mdh_core::Result<Vec<Sda>> {

@@ -140,11 +140,7 @@ impl Problem for VdpTrackProblem {
         let models = VdpTrack::hypotheses(&c.params, &c.ooi_mus)
             .map_err(|e| crate::param_error("problem", e))?;
         check_bounded(&c.params, &models)?;
-        Ok(ProblemFacts {
-            hypotheses: c.ooi_mus.len(),
-            actions: 3,
-            horizon: c.params.horizon,
-        })
+        Ok(ProblemFacts::of(&models, c.params.horizon))
     }
 
     fn hypotheses(&self, c: &VdpTrackConfig) -> mdh_core::Result<Vec<VdpTrack>> {

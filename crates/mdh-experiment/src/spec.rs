@@ -551,6 +551,23 @@ pub struct ProblemFacts {
     pub horizon: usize,
 }
 
+impl ProblemFacts {
+    /// The facts of a problem whose hypotheses are `models`: their number, the first model's
+    /// action count (0 for a continuous action space), and `horizon`. What an adapter that
+    /// builds its models in `check` writes, so that no count is written by hand.
+    pub fn of<M: mdh_core::Pomdp>(models: &[M], horizon: usize) -> Self {
+        let actions = models
+            .first()
+            .and_then(|m| m.actions().as_slice().map(<[M::Action]>::len))
+            .unwrap_or(0);
+        Self {
+            hypotheses: models.len(),
+            actions,
+            horizon,
+        }
+    }
+}
+
 /// The belief's own values, checked by the library's `validate` (one rule per field).
 fn check_belief_values(b: &BeliefConfig, problem: &dyn ResolvedProblem) -> Result<(), ConfigError> {
     match b {
