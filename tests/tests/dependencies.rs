@@ -168,6 +168,16 @@ fn the_orchestrator_writes_no_json_and_knows_no_problem() {
     for banned in ["serde_json", "vdptrack", "sda", "mdh-toy", "mdh-benchmarks"] {
         assert!(!normal.contains(banned), "mdh-sim depends on {banned}");
     }
+    // Its serde derives (the metrics' field names) are behind a feature.
+    let text = std::fs::read_to_string(root().join("crates/mdh-sim/Cargo.toml")).unwrap();
+    let serde = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("serde") && l.contains("workspace"))
+        .unwrap_or("");
+    assert!(
+        serde.is_empty() || serde.contains("optional = true"),
+        "mdh-sim's serde dependency is not optional: {serde}"
+    );
 }
 
 /// The rule parser itself: a crate missing from the map, or a forbidden edge, is reported.

@@ -5,10 +5,10 @@ use crate::SimError;
 use crate::episode::{EpisodeEnd, Observer, Step, stream};
 use mdh_core::{DecisionRule, JointBelief, MdhBmdp, Pomdp, Updater, derive_seed, rng_from_seed};
 use rand::RngExt;
-use serde::{Deserialize, Serialize};
 
-/// The decision of an episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The decision of an episode. (Serde derives behind the `serde` feature.)
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct DecisionRecord {
     /// The step `t` of the belief at which `max b_H >= 1 - eps` first held.
     pub t: usize,
@@ -22,8 +22,10 @@ pub struct DecisionRecord {
     pub in_time: bool,
 }
 
-/// The metrics of one episode.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The metrics of one episode. (Serde derives behind the `serde` feature, with these field
+/// names.)
+#[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct EpisodeMetrics {
     /// The true hypothesis index of this episode.
     pub true_hypothesis: usize,
