@@ -31,6 +31,90 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+/// `cargo xtask experiment ...`.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum Experiment {
+    /// Both problems' Table 1 rows and the VDPTrack rows that separate our filter's changes;
+    /// rewrites the generated part of docs/experiments/results.md (`--quick`:
+    /// results/paper-quick.md).
+    Paper(RunArgs),
+    /// VDPTrack's Table 1 rows, with the comparison in results/vdptrack/comparison.md.
+    Vdptrack(RunArgs),
+    /// SDA's Table 1 rows, with the comparison in results/sda/comparison.md.
+    Sda(RunArgs),
+    /// The panels of the paper's Figures 2 and 3 from the stored weight sweeps.
+    Figures(FigureArgs),
+    /// The head-to-head of DPW and MdhPomcpow at equal time per step.
+    Planners(PlannerArgs),
+    /// PFT-DPW's in-tree particle budget on VDPTrack.
+    TreeParticles(TreeParticleArgs),
+    /// The calibration study of VDPTrack's hypothesis belief (its own options).
+    Calibration {
+        /// The study's options, as `cargo xtask experiment calibration --help` lists them.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+/// Options of `paper`, `vdptrack` and `sda`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// The `-quick` configs (a few runs).
+    #[arg(long)]
+    quick: bool,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Start the runs over instead of continuing them.
+    #[arg(long)]
+    fresh: bool,
+}
+
+/// Options of `figures`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct FigureArgs {
+    /// The VDPTrack sweep folder (default results/vdptrack-sweep).
+    #[arg(long)]
+    vdptrack: Option<PathBuf>,
+    /// The SDA sweep folder (default results/sda-sweep).
+    #[arg(long)]
+    sda: Option<PathBuf>,
+    /// Where the SVGs go (default docs/experiments/figures).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// Options of `planners`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlannerArgs {
+    /// The time budgets per step, in seconds, as in the configs' names.
+    #[arg(long, value_delimiter = ',', default_values = ["0.1", "0.5"])]
+    budgets: Vec<String>,
+    /// Runs per sweep point instead of the configs' (then the report goes to results/planners.md).
+    #[arg(long)]
+    runs: Option<usize>,
+    /// The problems.
+    #[arg(long, value_delimiter = ',', default_values = ["vdptrack", "sda"])]
+    problems: Vec<String>,
+    /// Start the runs over instead of continuing them.
+    #[arg(long)]
+    fresh: bool,
+}
+
+/// Options of `tree-particles`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TreeParticleArgs {
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Start the runs over instead of continuing them.
+    #[arg(long)]
+    fresh: bool,
+    /// Summarise the stored runs without running any.
+    #[arg(long)]
+    stored: bool,
+}
+
 struct Done {
     spec: Spec,
     rows: Vec<SummaryRow>,
@@ -51,19 +135,14 @@ fn run_one(
     fresh: bool,
     runs: Option<usize>,
 ) -> Result<Done, String> {
-    let mut cfg = mdh_experiment::Config::from_file(config).map_err(|e| e.to_string())?;
-    if let Some(n) = runs {
-        cfg.runs = n;
-    }
-    let spec = cfg
-        .validate(&mdh_adapters::builtin())
-        .map_err(|e| format!("{}: {e}", config.display()))?;
-    let folder = root().join("results").join(&spec.config.name);
+    let spec = mdh_experiment::cli::load_with_runs(config, runs, &mdh_adapters::builtin())
+        .map_err(|e| e.to_string())?;
+    let folder = root().join("results").join(spec.name());
     eprintln!(
         "xtask: {} ({} points x {} runs) -> {}",
-        spec.config.name,
+        spec.name(),
         spec.points.len(),
-        spec.config.runs,
+        spec.runs(),
         folder.display()
     );
     let start = Instant::now();
@@ -92,7 +171,7 @@ fn run_one(
 /// [`PAPER_CONFIGS`] (when it has one), conditions, the comparison with the paper, our table and
 /// the timing per row.
 fn section(d: &Done, threads: usize) -> String {
-    let name = d.spec.config.name.as_str();
+    let name = d.spec.name();
     let note = PAPER_CONFIGS
         .iter()
         .find(|(n, _)| *n == name)
@@ -100,8 +179,8 @@ fn section(d: &Done, threads: usize) -> String {
     let mut s = format!(
         "## {name} (`configs/{name}.json`)\n\n{note}{} runs per row, master seed {}, {} threads; \
          wall time of the whole experiment {:.0} s ({:.1} min). Results in `{}`.\n\n",
-        d.spec.config.runs,
-        d.spec.config.seed,
+        d.spec.runs(),
+        d.spec.seed,
         if threads == 0 {
             "all".to_string()
         } else {
@@ -156,36 +235,17 @@ struct FigureSet<'a> {
 /// one SVG per panel in `docs/experiments/figures/`. Given only one of `--vdptrack` / `--sda`,
 /// only that problem's panels are drawn; given neither, both default folders are, and one that does
 /// not exist is skipped with a note (an error when both are missing).
-fn figures(args: &[String]) -> Result<(), String> {
-    let mut vdp = root().join("results").join("vdptrack-sweep");
-    let mut sda = root().join("results").join("sda-sweep");
-    let (mut given_vdp, mut given_sda) = (false, false);
-    let mut out = root().join("docs").join("experiments").join("figures");
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut value = || {
-            it.next()
-                .map(PathBuf::from)
-                .ok_or(format!("{a} needs a value"))
-        };
-        match a.as_str() {
-            "--vdptrack" => {
-                vdp = value()?;
-                given_vdp = true;
-            }
-            "--sda" => {
-                sda = value()?;
-                given_sda = true;
-            }
-            "--out" => out = value()?,
-            other => {
-                return Err(format!(
-                    "unknown option {other:?}; usage: cargo xtask experiment figures \
-                     [--vdptrack FOLDER] [--sda FOLDER] [--out DIR]"
-                ));
-            }
-        }
-    }
+fn figures(args: FigureArgs) -> Result<(), String> {
+    let (given_vdp, given_sda) = (args.vdptrack.is_some(), args.sda.is_some());
+    let vdp = args
+        .vdptrack
+        .unwrap_or_else(|| root().join("results").join("vdptrack-sweep"));
+    let sda = args
+        .sda
+        .unwrap_or_else(|| root().join("results").join("sda-sweep"));
+    let out = args
+        .out
+        .unwrap_or_else(|| root().join("docs").join("experiments").join("figures"));
     let reg = mdh_adapters::builtin();
     std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
     use HypothesisRewardKind::{NegativeEntropy, ResolutionTime};
@@ -301,7 +361,42 @@ fn figures(args: &[String]) -> Result<(), String> {
 }
 
 /// The planners of the head-to-head, as named in `configs/planners/<problem>-<planner>-<budget>s.json`.
-const PLANNERS: [(&str, &str); 2] = [("dpw", "DPW"), ("pomcpow", "MdhPomcpow")];
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum HeadToHead {
+    /// PFT-DPW over the MM-PF (`configs/planners/<problem>-dpw-<budget>s.json`).
+    Dpw,
+    /// MdhPomcpow (`configs/planners/<problem>-pomcpow-<budget>s.json`).
+    Pomcpow,
+}
+
+impl HeadToHead {
+    /// Both, in the order of the tables and figures.
+    const ALL: [Self; 2] = [Self::Dpw, Self::Pomcpow];
+
+    /// The planner's part of its configs' names.
+    fn config_name(self) -> &'static str {
+        match self {
+            Self::Dpw => "dpw",
+            Self::Pomcpow => "pomcpow",
+        }
+    }
+
+    /// Its name in tables and legends.
+    fn label(self) -> &'static str {
+        match self {
+            Self::Dpw => "DPW",
+            Self::Pomcpow => "MdhPomcpow",
+        }
+    }
+}
+
+/// One column of the head-to-head: a planner at a budget, and its runs.
+struct Entry {
+    planner: HeadToHead,
+    /// `"<label>, <budget> s"`.
+    name: String,
+    done: Done,
+}
 
 /// `cargo xtask experiment planners [--budgets 0.1,0.5] [--runs N] [--problems vdptrack,sda]
 /// [--fresh]`: the planner head-to-head of docs/experiments/planners.md. For every problem and
@@ -310,37 +405,13 @@ const PLANNERS: [(&str, &str); 2] = [("dpw", "DPW"), ("pomcpow", "MdhPomcpow")];
 /// both planners see the same machine load, then rewrites the block between the
 /// `<!-- head-to-head -->` markers of docs/experiments/planners.md (with `--runs`: writes
 /// `results/planners.md` instead) and draws `docs/experiments/figures/planners-<problem>-*.svg`.
-fn planners(args: &[String]) -> Result<(), String> {
-    let usage = "usage: cargo xtask experiment planners [--budgets 0.1,0.5] [--runs N] \
-                 [--problems vdptrack,sda] [--fresh]";
-    let mut budgets = vec!["0.1".to_string(), "0.5".to_string()];
-    let mut problems = vec!["vdptrack".to_string(), "sda".to_string()];
-    let (mut runs, mut fresh) = (None, false);
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut list = || -> Result<Vec<String>, String> {
-            Ok(it
-                .next()
-                .ok_or(format!("{a} needs a value; {usage}"))?
-                .split(',')
-                .map(str::to_string)
-                .collect())
-        };
-        match a.as_str() {
-            "--budgets" => budgets = list()?,
-            "--problems" => problems = list()?,
-            "--runs" => {
-                runs = Some(
-                    list()?
-                        .first()
-                        .and_then(|n| n.parse().ok())
-                        .ok_or(format!("--runs needs a number; {usage}"))?,
-                )
-            }
-            "--fresh" => fresh = true,
-            other => return Err(format!("unknown option {other:?}; {usage}")),
-        }
-    }
+fn planners(args: PlannerArgs) -> Result<(), String> {
+    let PlannerArgs {
+        budgets,
+        runs,
+        problems,
+        fresh,
+    } = args;
     let mut text = format!(
         "Generated by `cargo xtask experiment planners --budgets {}{}` on a machine with {} \
          cores (load average when the report was written: {}; the conditions of the runs \
@@ -355,15 +426,15 @@ fn planners(args: &[String]) -> Result<(), String> {
     );
     let figures_dir = root().join("docs").join("experiments").join("figures");
     for problem in &problems {
-        let mut series: Vec<(String, Done)> = Vec::new();
+        let mut series: Vec<Entry> = Vec::new();
         for budget in &budgets {
-            let configs: Vec<PathBuf> = PLANNERS
+            let configs: Vec<PathBuf> = HeadToHead::ALL
                 .iter()
-                .map(|(p, _)| {
+                .map(|p| {
                     root()
                         .join("configs")
                         .join("planners")
-                        .join(format!("{problem}-{p}-{budget}s.json"))
+                        .join(format!("{problem}-{}-{budget}s.json", p.config_name()))
                 })
                 .collect();
             let done: Vec<Result<Done, String>> = std::thread::scope(|s| {
@@ -376,12 +447,16 @@ fn planners(args: &[String]) -> Result<(), String> {
                     .map(|h| h.join().unwrap_or_else(|_| Err("a run panicked".into())))
                     .collect()
             });
-            for ((_, name), d) in PLANNERS.iter().zip(done) {
-                series.push((format!("{name}, {budget} s"), d?));
+            for (&planner, d) in HeadToHead::ALL.iter().zip(done) {
+                series.push(Entry {
+                    planner,
+                    name: format!("{}, {budget} s", planner.label()),
+                    done: d?,
+                });
             }
         }
         // Planner-major order: each planner's budgets side by side.
-        series.sort_by_key(|(name, _)| !name.starts_with("DPW"));
+        series.sort_by_key(|e| e.planner);
         text.push_str(&head_to_head_table(problem, &series));
         if runs.is_none() {
             for (metric, svg) in head_to_head_figures(problem, &series) {
@@ -426,7 +501,7 @@ pub(crate) fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), S
 fn stored_rows(config: &Path) -> Result<Done, String> {
     let reg = mdh_adapters::builtin();
     let spec = mdh_experiment::cli::load(config, &reg).map_err(|e| e.to_string())?;
-    let folder = root().join("results").join(&spec.config.name);
+    let folder = root().join("results").join(spec.name());
     let out = mdh_experiment::report(&folder, &reg).map_err(|e| e.to_string())?;
     if !out.missing.is_empty() {
         eprintln!(
@@ -458,22 +533,12 @@ const TREE_PARTICLES: [usize; 4] = [25, 50, 100, 250];
 /// resolution time w 50 and entropy w 50, 20 runs each, the real belief at 250 particles), then
 /// rewrites the `<!-- tree-particles -->` block of docs/experiments/vdptrack.md and draws
 /// `docs/experiments/figures/tree-particles-*.svg`.
-fn tree_particles(args: &[String]) -> Result<(), String> {
-    let (mut threads, mut fresh, mut stored) = (0usize, false, false);
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--fresh" => fresh = true,
-            "--stored" => stored = true,
-            "--threads" => threads = threads_value(it.next())?,
-            other => {
-                return Err(format!(
-                    "unknown option {other:?}; usage: cargo xtask experiment tree-particles \
-                     [--threads N] [--fresh] [--stored]"
-                ));
-            }
-        }
-    }
+fn tree_particles(args: TreeParticleArgs) -> Result<(), String> {
+    let TreeParticleArgs {
+        threads,
+        fresh,
+        stored,
+    } = args;
     use mdh_experiment::MeanSem;
     use mdh_experiment::figures::{LineSeries, lines_panel};
     let mut text = String::from(
@@ -607,15 +672,15 @@ fn tree_particles(args: &[String]) -> Result<(), String> {
 }
 
 /// One problem's head-to-head table: a line per (row, planner and budget).
-fn head_to_head_table(problem: &str, series: &[(String, Done)]) -> String {
+fn head_to_head_table(problem: &str, series: &[Entry]) -> String {
     let mut s = format!(
         "### {problem}\n\n| rho_H | planner, time per step | runs | base reward | steps to decide, \
          decided | success in time % | success late % | plan changes | tree queries per step | \
          planning ms per step |\n|---|---|---|---|---|---|---|---|---|---|\n"
     );
-    let rows = series.first().map_or(0, |(_, d)| d.rows.len());
+    let rows = series.first().map_or(0, |e| e.done.rows.len());
     for i in 0..rows {
-        for (name, d) in series {
+        for Entry { name, done: d, .. } in series {
             let Some(r) = d.rows.get(i) else { continue };
             let _ = writeln!(
                 s,
@@ -648,13 +713,14 @@ fn head_to_head_table(problem: &str, series: &[(String, Done)]) -> String {
 }
 
 /// The head-to-head plots of one problem: success in time and base reward, a group per row.
-fn head_to_head_figures(problem: &str, series: &[(String, Done)]) -> Vec<(&'static str, String)> {
+fn head_to_head_figures(problem: &str, series: &[Entry]) -> Vec<(&'static str, String)> {
     use mdh_experiment::MeanSem;
     use mdh_experiment::figures::{BarSeries, grouped_bars_panel};
     let groups: Vec<String> = series
         .first()
-        .map(|(_, d)| {
-            d.rows
+        .map(|e| {
+            e.done
+                .rows
                 .iter()
                 .map(|r| r.label.replace("resolution_time", "res. time"))
                 .collect()
@@ -668,8 +734,8 @@ fn head_to_head_figures(problem: &str, series: &[(String, Done)]) -> Vec<(&'stat
     let mut seen = [0usize; 2];
     let colors: Vec<String> = series
         .iter()
-        .map(|(name, _)| {
-            let p = usize::from(!name.starts_with("DPW"));
+        .map(|e| {
+            let p = e.planner as usize;
             let shade = SHADES[p][seen[p].min(2)];
             seen[p] += 1;
             shade.to_string()
@@ -679,9 +745,9 @@ fn head_to_head_figures(problem: &str, series: &[(String, Done)]) -> Vec<(&'stat
         series
             .iter()
             .zip(&colors)
-            .map(|((name, d), color)| BarSeries {
-                label: name.clone(),
-                values: d.rows.iter().map(|r| Some(f(r))).collect(),
+            .map(|(e, color)| BarSeries {
+                label: e.name.clone(),
+                values: e.done.rows.iter().map(|r| Some(f(r))).collect(),
                 color: Some(color.clone()),
             })
             .collect()
@@ -753,40 +819,26 @@ pub(crate) fn load_average() -> String {
 }
 
 /// Entry point of `cargo xtask experiment`.
-pub fn main(args: &[String]) -> Result<(), String> {
-    if args.first().map(String::as_str) == Some("figures") {
-        return figures(&args[1..]);
-    }
-    if args.first().map(String::as_str) == Some("planners") {
-        return planners(&args[1..]);
-    }
-    if args.first().map(String::as_str) == Some("tree-particles") {
-        return tree_particles(&args[1..]);
-    }
-    if args.first().map(String::as_str) == Some("calibration") {
-        return crate::calibration::main(&args[1..]);
-    }
-    let usage = "usage: cargo xtask experiment paper|vdptrack|sda [--quick] [--threads N] [--fresh] | figures [...] | planners [...] | tree-particles [...] | calibration [...]";
-    let which = args.first().ok_or(usage)?.as_str();
-    let mut quick = false;
-    let mut fresh = false;
-    let mut threads = 0usize;
-    let mut it = args[1..].iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--quick" => quick = true,
-            "--fresh" => fresh = true,
-            "--threads" => threads = threads_value(it.next())?,
-            other => return Err(format!("unknown option {other:?}; {usage}")),
-        }
-    }
+pub fn main(e: Experiment) -> Result<(), String> {
+    let (which, args) = match e {
+        Experiment::Figures(a) => return figures(a),
+        Experiment::Planners(a) => return planners(a),
+        Experiment::TreeParticles(a) => return tree_particles(a),
+        Experiment::Calibration { args } => return crate::calibration::main(&args),
+        Experiment::Paper(a) => ("paper", a),
+        Experiment::Vdptrack(a) => ("vdptrack", a),
+        Experiment::Sda(a) => ("sda", a),
+    };
+    let RunArgs {
+        quick,
+        threads,
+        fresh,
+    } = args;
     // The Table 1 configs first (the paper's seven rows), then the controlled VDPTrack rows.
     let names: Vec<&str> = match (which, quick) {
         ("paper", false) => PAPER_CONFIGS.iter().map(|(n, _)| *n).collect(),
         ("paper", true) => vec!["vdptrack", "sda"],
-        ("vdptrack", _) => vec!["vdptrack"],
-        ("sda", _) => vec!["sda"],
-        _ => return Err(usage.into()),
+        (one, _) => vec![one],
     };
     let load_at_start = load_average();
     let start = Instant::now();
@@ -808,7 +860,7 @@ pub fn main(args: &[String]) -> Result<(), String> {
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
         let table1: f64 = done
             .iter()
-            .filter(|(d, _)| matches!(d.spec.config.name.as_str(), "vdptrack" | "sda"))
+            .filter(|(d, _)| matches!(d.spec.name(), "vdptrack" | "sda"))
             .map(|(d, _)| d.wall_s)
             .sum();
         let mut s = format!(

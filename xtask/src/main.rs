@@ -11,17 +11,31 @@ mod calibration;
 mod experiment;
 mod validate;
 
+use clap::Parser;
 use std::process::ExitCode;
 
+/// The command line of `cargo xtask`.
+#[derive(Debug, Parser)]
+#[command(
+    name = "cargo xtask",
+    about = "Long jobs of mdh, kept out of the test suite"
+)]
+enum Xtask {
+    /// Planner validation against published numbers.
+    #[command(subcommand)]
+    Validate(validate::Validate),
+    /// The paper's experiments, their figures and the studies of docs/experiments/.
+    #[command(subcommand)]
+    Experiment(experiment::Experiment),
+}
+
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let result = match args.first().map(String::as_str) {
-        Some("validate") => validate::main(&args[1..]),
+    let result = match Xtask::parse() {
+        Xtask::Validate(v) => validate::main(v),
         // A bad MDH_SIMD (an environment setting) is reported as itself, before any config.
-        Some("experiment") => mdh_core::Vectorizer::from_env()
+        Xtask::Experiment(e) => mdh_core::Vectorizer::from_env()
             .map_err(|e| e.to_string())
-            .and_then(|_| experiment::main(&args[1..])),
-        _ => Err("usage: cargo xtask <validate|experiment> ...".to_string()),
+            .and_then(|_| experiment::main(e)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

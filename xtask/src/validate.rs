@@ -32,100 +32,89 @@ use nalgebra::Vector2;
 use rand::Rng;
 use std::time::{Duration, Instant};
 
-const USAGE: &str = "usage: cargo xtask validate vdptag [--episodes N (100)] [--time-per-step SECONDS (0.1)] \
-[--max-steps N (100)] [--filter-particles N (100000)] [--planners pomcpow,pft] [--threads N (2)] \
-[--seed N (1)] [--no-barriers]";
-
 /// Published mean discounted returns and SEMs (VDPTag with barriers, 1 s per step).
-const PUBLISHED: [(&str, f64, f64); 2] = [("pomcpow", 29.3, 0.8), ("pft", 27.2, 0.8)];
+const PUBLISHED: [(VdpTagPlanner, f64, f64); 2] = [
+    (VdpTagPlanner::Pomcpow, 29.3, 0.8),
+    (VdpTagPlanner::Pft, 27.2, 0.8),
+];
+
+/// `cargo xtask validate ...`.
+#[derive(Debug, Clone, clap::Subcommand)]
+pub enum Validate {
+    /// POMCPOW and PFT-DPW on VDPTag2 beside the published numbers.
+    Vdptag(Options),
+}
+
+/// The planners of the validation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum VdpTagPlanner {
+    /// POMCPOW on the particle belief.
+    Pomcpow,
+    /// PFT-DPW on the particle belief MDP.
+    Pft,
+}
+
+impl VdpTagPlanner {
+    /// The name in the table (and on the command line).
+    fn name(self) -> &'static str {
+        match self {
+            Self::Pomcpow => "pomcpow",
+            Self::Pft => "pft",
+        }
+    }
+}
 
 /// Options of the validation run.
-#[derive(Debug, Clone)]
-struct Options {
+#[derive(Debug, Clone, clap::Args)]
+pub struct Options {
+    /// Episodes per planner.
+    #[arg(long, default_value_t = 100, value_parser = at_least_one)]
     episodes: usize,
+    /// Planning time per step, in seconds (> 0).
+    #[arg(long = "time-per-step", default_value = "0.1", value_parser = positive_seconds)]
     time_per_step: Duration,
+    /// Step limit per episode.
+    #[arg(long = "max-steps", default_value_t = 100, value_parser = at_least_one)]
     max_steps: usize,
+    /// Particles of the real belief's SIR filter.
+    #[arg(long = "filter-particles", default_value_t = 100_000, value_parser = at_least_one)]
     filter_particles: usize,
-    planners: Vec<String>,
+    /// The planners to run, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [VdpTagPlanner::Pomcpow, VdpTagPlanner::Pft])]
+    planners: Vec<VdpTagPlanner>,
+    /// Worker threads (at least 1).
+    #[arg(long, default_value_t = 2)]
     threads: usize,
+    /// Master seed.
+    #[arg(long, default_value_t = 1)]
     seed: u64,
-    barriers: bool,
+    /// VDPTag2 without its cardinal barriers.
+    #[arg(long = "no-barriers")]
+    no_barriers: bool,
 }
 
-impl Default for Options {
-    fn default() -> Self {
-        Self {
-            episodes: 100,
-            time_per_step: Duration::from_millis(100),
-            max_steps: 100,
-            filter_particles: 100_000,
-            planners: vec!["pomcpow".into(), "pft".into()],
-            threads: 2,
-            seed: 1,
-            barriers: true,
-        }
+/// A count of at least 1.
+fn at_least_one(v: &str) -> Result<usize, String> {
+    match v.parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err("must be at least 1".into()),
+        Err(e) => Err(e.to_string()),
     }
 }
 
-fn parse(args: &[String]) -> Result<Options, String> {
-    let mut o = Options::default();
-    let mut it = args.iter();
-    while let Some(flag) = it.next() {
-        let mut value = || {
-            it.next()
-                .cloned()
-                .ok_or_else(|| format!("{flag} needs a value\n{USAGE}"))
-        };
-        let num = |v: String, name: &str| -> Result<usize, String> {
-            v.parse::<usize>()
-                .map_err(|e| format!("invalid {name} = {v}: {e}"))
-        };
-        match flag.as_str() {
-            "--episodes" => o.episodes = num(value()?, "episodes")?,
-            "--max-steps" => o.max_steps = num(value()?, "max-steps")?,
-            "--filter-particles" => o.filter_particles = num(value()?, "filter-particles")?,
-            "--threads" => o.threads = num(value()?, "threads")?.max(1),
-            "--seed" => o.seed = num(value()?, "seed")? as u64,
-            "--time-per-step" => {
-                let v = value()?;
-                let t: f64 = v
-                    .parse()
-                    .map_err(|e| format!("invalid time-per-step = {v}: {e}"))?;
-                if !(t.is_finite() && t > 0.0) {
-                    return Err(format!("invalid time-per-step = {v}: must be > 0 seconds"));
-                }
-                o.time_per_step = Duration::from_secs_f64(t);
-            }
-            "--planners" => {
-                o.planners = value()?.split(',').map(str::to_string).collect();
-                if let Some(p) = o
-                    .planners
-                    .iter()
-                    .find(|p| !["pomcpow", "pft"].contains(&p.as_str()))
-                {
-                    return Err(format!(
-                        "invalid planners: unknown planner {p} (pomcpow, pft)"
-                    ));
-                }
-            }
-            "--no-barriers" => o.barriers = false,
-            _ => return Err(format!("unknown option {flag}\n{USAGE}")),
-        }
+/// A time in seconds, finite and > 0.
+fn positive_seconds(v: &str) -> Result<Duration, String> {
+    let t: f64 = v.parse().map_err(|e| format!("{e}"))?;
+    if !(t.is_finite() && t > 0.0) {
+        return Err("must be > 0 seconds".into());
     }
-    if o.episodes == 0 || o.max_steps == 0 || o.filter_particles == 0 {
-        return Err("episodes, max-steps and filter-particles must be at least 1".into());
-    }
-    Ok(o)
+    Ok(Duration::from_secs_f64(t))
 }
 
 /// Entry point of `cargo xtask validate`.
-pub fn main(args: &[String]) -> Result<(), String> {
-    match args.first().map(String::as_str) {
-        Some("vdptag") => {
-            let opts = parse(&args[1..])?;
-            run(&opts)
-        }
-        _ => Err(USAGE.into()),
+pub fn main(v: Validate) -> Result<(), String> {
+    match v {
+        Validate::Vdptag(opts) => run(&opts),
     }
 }
 
@@ -328,13 +317,13 @@ enum AnyPlanner {
 }
 
 impl AnyPlanner {
-    fn new(name: &str, pomdp: &VdpTag2, t: Duration) -> CoreResult<Self> {
-        Ok(match name {
-            "pomcpow" => Self::Pomcpow(Box::new(
+    fn new(planner: VdpTagPlanner, pomdp: &VdpTag2, t: Duration) -> CoreResult<Self> {
+        Ok(match planner {
+            VdpTagPlanner::Pomcpow => Self::Pomcpow(Box::new(
                 Pomcpow::new(pomdp.clone(), pomcpow_config(t), FoRollout(RandomPolicy))?
                     .with_action_generator(RootToNextMlFirst),
             )),
-            _ => {
+            VdpTagPlanner::Pft => {
                 let inner = ParticleFilter::new(
                     pomdp.clone(),
                     ParticleFilterConfig {
@@ -386,7 +375,7 @@ fn no_hypothesis_reward() -> CoreResult<HypothesisReward> {
 }
 
 fn run(opts: &Options) -> Result<(), String> {
-    let params = if opts.barriers {
+    let params = if !opts.no_barriers {
         VdpTag2Params::with_barriers()
     } else {
         VdpTag2Params::default()
@@ -412,9 +401,9 @@ fn run(opts: &Options) -> Result<(), String> {
         opts.episodes,
         opts.max_steps,
         opts.time_per_step.as_secs_f64(),
-        opts.barriers,
+        !opts.no_barriers,
         opts.filter_particles,
-        opts.threads,
+        opts.threads.max(1),
         opts.seed
     );
     println!(
@@ -427,7 +416,9 @@ fn run(opts: &Options) -> Result<(), String> {
         "steps/ep",
         "queries/s"
     );
-    for (pi, name) in opts.planners.iter().enumerate() {
+    let threads = opts.threads.max(1);
+    for (pi, &planner) in opts.planners.iter().enumerate() {
+        let name = planner.name();
         let wall = Instant::now();
         // One unit per episode; the planner index is the unit's "point", so each planner's
         // episodes have their own seeds.
@@ -435,7 +426,7 @@ fn run(opts: &Options) -> Result<(), String> {
             .map(|run| Unit { point: pi, run })
             .collect();
         let episode = |u: Unit| -> Result<Episode, SimError> {
-            let mut planner = AnyPlanner::new(name, &pomdp, opts.time_per_step)?;
+            let mut planner = AnyPlanner::new(planner, &pomdp, opts.time_per_step)?;
             let setup = EpisodeSetup {
                 seed: mdh_sim::unit_seed(opts.seed, u),
                 max_steps: opts.max_steps,
@@ -445,10 +436,10 @@ fn run(opts: &Options) -> Result<(), String> {
             Ok(ep)
         };
         let mut log = EpisodeLog(name);
-        let mut indexed = Indexed::default();
-        mdh_sim::execute(&units, opts.threads, episode, &mut [&mut log, &mut indexed])
+        let mut indexed = mdh_sim::Collector::<Episode>::default();
+        mdh_sim::execute(&units, threads, episode, &mut [&mut log, &mut indexed])
             .map_err(|e| format!("{name}: {e}"))?;
-        let episodes = indexed.sorted();
+        let episodes = indexed.into_sorted();
         let returns: Vec<f64> = episodes.iter().map(|e| e.ret).collect();
         let m = MeanSem::of(&returns);
         let queries: u64 = episodes.iter().map(|e| e.queries).sum();
@@ -457,7 +448,7 @@ fn run(opts: &Options) -> Result<(), String> {
         let tags = episodes.iter().filter(|e| e.tagged).count();
         let (pub_mean, pub_sem) = PUBLISHED
             .iter()
-            .find(|(n, _, _)| n == name)
+            .find(|(p, _, _)| *p == planner)
             .map(|&(_, m, s)| (m, s))
             .unwrap_or((f64::NAN, f64::NAN));
         let ok = m.mean >= pub_mean
@@ -496,24 +487,6 @@ impl mdh_sim::RunObserver<Episode, SimError> for EpisodeLog<'_> {
             ep.steps,
             ep.queries as f64 / ep.steps.max(1) as f64
         );
-        Ok(())
-    }
-}
-
-/// Keeps each episode with its index, to report them in episode order.
-#[derive(Default)]
-struct Indexed(Vec<(usize, Episode)>);
-
-impl Indexed {
-    fn sorted(mut self) -> Vec<Episode> {
-        self.0.sort_by_key(|(i, _)| *i);
-        self.0.into_iter().map(|(_, e)| e).collect()
-    }
-}
-
-impl mdh_sim::RunObserver<Episode, SimError> for Indexed {
-    fn on_run(&mut self, u: Unit, ep: &Episode) -> Result<(), SimError> {
-        self.0.push((u.run, *ep));
         Ok(())
     }
 }

@@ -108,8 +108,21 @@ enum Command {
 
 /// Loads and validates a config file.
 pub fn load(config: &Path, registry: &Registry) -> Result<Spec, ExperimentError> {
-    Config::from_file(config)?
-        .validate(registry)
+    load_with_runs(config, None, registry)
+}
+
+/// Loads a config file, with `runs` (when given) in place of its run count, and validates it:
+/// what `run --runs N` runs (and `cargo xtask`).
+pub fn load_with_runs(
+    config: &Path,
+    runs: Option<usize>,
+    registry: &Registry,
+) -> Result<Spec, ExperimentError> {
+    let mut cfg = Config::from_file(config)?;
+    if let Some(n) = runs {
+        cfg.runs = n;
+    }
+    cfg.validate(registry)
         .map_err(|source| ExperimentError::ConfigFile {
             path: config.to_path_buf(),
             source,
@@ -214,16 +227,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
             quiet,
             compare,
         } => {
-            let mut cfg = Config::from_file(&config)?;
-            if let Some(n) = runs {
-                cfg.runs = n;
-            }
-            let spec = cfg
-                .validate(registry)
-                .map_err(|source| ExperimentError::ConfigFile {
-                    path: config.clone(),
-                    source,
-                })?;
+            let spec = load_with_runs(&config, runs, registry)?;
             let shard = shard.unwrap_or(Shard::ALL);
             let opts = RunOptions {
                 threads,

@@ -186,7 +186,7 @@ pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, Experim
     let mut records: Vec<RunRecord> = existing
         .into_iter()
         .filter(|r| mine.contains(&r.unit()))
-        .chain(collected.0)
+        .chain(collected.into_sorted())
         .collect();
     records.sort_by_key(RunRecord::unit);
     let (summary, files) = if opts.shard.count == 1 {

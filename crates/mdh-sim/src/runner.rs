@@ -95,9 +95,10 @@ pub trait RunObserver<T, E> {
     fn on_run(&mut self, unit: Unit, result: &T) -> Result<(), E>;
 }
 
-/// Collects the finished results.
+/// Collects the finished results with their units (in the order they finished, which depends on
+/// the threads); [`Collector::into_sorted`] puts them in unit order.
 #[derive(Debug)]
-pub struct Collector<T>(pub Vec<T>);
+pub struct Collector<T>(pub Vec<(Unit, T)>);
 
 impl<T> Default for Collector<T> {
     fn default() -> Self {
@@ -105,9 +106,17 @@ impl<T> Default for Collector<T> {
     }
 }
 
+impl<T> Collector<T> {
+    /// The results in unit order (whatever the threads' order of finishing).
+    pub fn into_sorted(mut self) -> Vec<T> {
+        self.0.sort_by_key(|(u, _)| *u);
+        self.0.into_iter().map(|(_, r)| r).collect()
+    }
+}
+
 impl<T: Clone, E> RunObserver<T, E> for Collector<T> {
-    fn on_run(&mut self, _: Unit, r: &T) -> Result<(), E> {
-        self.0.push(r.clone());
+    fn on_run(&mut self, unit: Unit, r: &T) -> Result<(), E> {
+        self.0.push((unit, r.clone()));
         Ok(())
     }
 }
@@ -221,9 +230,8 @@ mod tests {
         let mut got: Collector<usize> = Collector::default();
         execute::<_, SimError, _>(&units, 2, |u| Ok(u.point * 100 + u.run), &mut [&mut got])
             .unwrap();
-        got.0.sort();
         let want: Vec<usize> = units.iter().map(|u| u.point * 100 + u.run).collect();
-        assert_eq!(got.0, want);
+        assert_eq!(got.into_sorted(), want);
 
         let err = execute::<usize, SimError, _>(
             &units,

@@ -331,7 +331,7 @@ pub fn runs_csv(records: &[RunRecord]) -> Result<String, ExperimentError> {
 }
 
 /// Steps to decide as `mean (SEM)`, or `n/a` when no run decided.
-fn steps_cell(r: &SummaryRow) -> String {
+pub fn steps_cell(r: &SummaryRow) -> String {
     if r.runs_with_decision == 0 {
         "n/a".into()
     } else {
@@ -339,8 +339,26 @@ fn steps_cell(r: &SummaryRow) -> String {
     }
 }
 
-fn ms(m: &MeanSem, digits: usize) -> String {
+/// `mean (SEM)` with `digits` decimals, as every table writes it.
+pub fn ms(m: &MeanSem, digits: usize) -> String {
     format!("{:.*} ({:.*})", digits, m.mean, digits, m.sem)
+}
+
+/// A Markdown table: the header line, the `|---|` line, one line per row (each row as many cells
+/// as the header; a cell's text is written as it is).
+pub fn markdown_table<R: AsRef<[String]>>(
+    header: &[&str],
+    rows: impl IntoIterator<Item = R>,
+) -> String {
+    let mut s = format!(
+        "| {} |\n|{}\n",
+        header.join(" | "),
+        "---|".repeat(header.len())
+    );
+    for r in rows {
+        let _ = writeln!(s, "| {} |", r.as_ref().join(" | "));
+    }
+    s
 }
 
 /// `summary.md`: the results table (mean (SEM)), and success in time by true hypothesis;
@@ -410,26 +428,32 @@ pub fn to_markdown(spec: &Spec, rows: &[SummaryRow], missing: usize) -> String {
 
 /// The results table in Markdown (what `mdh run` prints).
 pub fn table(rows: &[SummaryRow]) -> String {
-    let mut s = String::from(
-        "| rho_H | runs | base reward | steps to decide | decided | success in time % | success late % | plan changes | plan ms/step |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
-    );
-    for r in rows {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {:.0} | {:.0} | {} | {:.1} |",
-            r.label,
-            r.runs,
-            ms(&r.base_reward, 2),
-            steps_cell(r),
-            r.runs_with_decision,
-            r.success_in_time_pct,
-            r.success_late_pct,
-            ms(&r.plan_changes, 2),
-            r.plan_time_ms
-        );
-    }
-    s
+    markdown_table(
+        &[
+            "rho_H",
+            "runs",
+            "base reward",
+            "steps to decide",
+            "decided",
+            "success in time %",
+            "success late %",
+            "plan changes",
+            "plan ms/step",
+        ],
+        rows.iter().map(|r| {
+            vec![
+                r.label.clone(),
+                r.runs.to_string(),
+                ms(&r.base_reward, 2),
+                steps_cell(r),
+                r.runs_with_decision.to_string(),
+                format!("{:.0}", r.success_in_time_pct),
+                format!("{:.0}", r.success_late_pct),
+                ms(&r.plan_changes, 2),
+                format!("{:.1}", r.plan_time_ms),
+            ]
+        }),
+    )
 }
 
 /// Our rows beside the reference rows: each reference row, then ours for the same (reward, w) if
