@@ -4,20 +4,19 @@
 //! (Sunberg & Kochenderfer 2018, 1 s per step in Julia, 1,000 episodes of at most 100 steps),
 //! together with the tree queries per second.
 //!
-//! Settings follow the authors' script (`icaps_2018/vdpbarrier_table.jl`): depth 10; POMCPOW with
-//! MaxUCB(100), k_action 25, alpha_action 1/20, k_observation 6, alpha_observation 1/100, a random
-//! rollout on the state; PFT-DPW on the particle belief MDP with 10-particle node beliefs (a root
-//! belief larger than 20 particles is first resampled down to 10, as their
-//! `ObsAdaptiveParticleFilter`), c 90, k_action 20, alpha_action 1/20, k_state 6, alpha_state 1/55,
-//! a random rollout from a sampled state; both propose "next ML heading" as the root's first
-//! action and random actions after that.
+//! Settings follow the authors' script (`icaps_2018/vdpbarrier_table.jl`; the numbers are
+//! `mdh_benchmarks::published`): POMCPOW with a random rollout on the state; PFT-DPW on the
+//! particle belief MDP with small node beliefs (a root belief larger than twice their size is
+//! first resampled down, as their `ObsAdaptiveParticleFilter`) and a random rollout from a
+//! sampled state; both propose "next ML heading" as the root's first action and random actions
+//! after that.
 //!
 //! Episodes run through mdh-sim's loop (`simulate`, with the real belief as the updater and an
 //! observer that records the return) on its runner (`execute`: seeds `derive_seed(seed, [planner,
 //! episode])`, a rayon pool); means and SEMs are mdh-experiment's `MeanSem`.
 
 use mdh_belief::{ParticleBelief, ParticleFilter, ParticleFilterConfig};
-use mdh_benchmarks::{TagAction, TagState, VdpTag2, VdpTag2Params};
+use mdh_benchmarks::{TagAction, TagState, VdpTag2, VdpTag2Params, published};
 use mdh_core::{
     DecisionRule, HypothesisReward, HypothesisRewardKind, JointBelief, MdhBmdp, Mdp, PlanInfo,
     Planner, Pomdp, RandomPolicy, Result as CoreResult, StateOf, StateRollout, Update, Updater,
@@ -249,30 +248,34 @@ impl ActionGenerator<PftMdp> for RootToNextMlFirst {
     }
 }
 
+/// POMCPOW with the published settings and `t` of planning per step.
 fn pomcpow_config(t: Duration) -> PomcpowConfig {
+    let p = published::POMCPOW;
     PomcpowConfig {
         tree_queries: 1_000_000_000,
         max_time: Some(t),
-        max_depth: 10,
-        criterion: MaxUcb { c: 100.0 },
-        k_action: 25.0,
-        alpha_action: 1.0 / 20.0,
-        k_observation: 6.0,
-        alpha_observation: 1.0 / 100.0,
+        max_depth: published::DEPTH,
+        criterion: MaxUcb { c: p.c },
+        k_action: p.k_action,
+        alpha_action: p.alpha_action,
+        k_observation: p.k_observation,
+        alpha_observation: p.alpha_observation,
         ..Default::default()
     }
 }
 
+/// PFT-DPW with the published settings and `t` of planning per step.
 fn pft_config(t: Duration) -> DpwConfig {
+    let p = published::PFT;
     DpwConfig {
         tree_queries: 1_000_000_000,
         max_time: Some(t),
-        depth: 10,
-        exploration_constant: 90.0,
-        k_action: 20.0,
-        alpha_action: 1.0 / 20.0,
-        k_state: 6.0,
-        alpha_state: 1.0 / 55.0,
+        depth: published::DEPTH,
+        exploration_constant: p.c,
+        k_action: p.k_action,
+        alpha_action: p.alpha_action,
+        k_state: p.k_state,
+        alpha_state: p.alpha_state,
         enable_action_pw: true,
         ..Default::default()
     }
@@ -324,15 +327,16 @@ impl AnyPlanner {
                     .with_action_generator(RootToNextMlFirst),
             )),
             VdpTagPlanner::Pft => {
+                let m = published::PFT.node_particles;
                 let inner = ParticleFilter::new(
                     pomdp.clone(),
                     ParticleFilterConfig {
-                        particles: 10,
+                        particles: m,
                         resample_threshold: 1.0,
                     },
                 )?;
                 let bmdp = MdhBmdp::new(
-                    vec![NodeFilter { inner, m: 10 }],
+                    vec![NodeFilter { inner, m }],
                     vec![1.0],
                     no_hypothesis_reward()?,
                 )?;

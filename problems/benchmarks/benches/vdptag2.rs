@@ -5,7 +5,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use mdh_belief::{ParticleFilter, ParticleFilterConfig};
-use mdh_benchmarks::VdpTag2;
+use mdh_benchmarks::{VdpTag2, published};
 use mdh_core::{
     DecisionRule, HypothesisReward, HypothesisRewardKind, JointBelief, MdhBmdp, Planner, Pomdp,
     RandomPolicy, StateRollout, rng_from_seed,
@@ -16,27 +16,29 @@ use std::hint::black_box;
 const QUERIES: u64 = 1000;
 
 fn pomcpow_published() -> PomcpowConfig {
+    let p = published::POMCPOW;
     PomcpowConfig {
         tree_queries: QUERIES,
-        max_depth: 10,
-        criterion: MaxUcb { c: 100.0 },
-        k_action: 25.0,
-        alpha_action: 1.0 / 20.0,
-        k_observation: 6.0,
-        alpha_observation: 1.0 / 100.0,
+        max_depth: published::DEPTH,
+        criterion: MaxUcb { c: p.c },
+        k_action: p.k_action,
+        alpha_action: p.alpha_action,
+        k_observation: p.k_observation,
+        alpha_observation: p.alpha_observation,
         ..Default::default()
     }
 }
 
 fn pft_published() -> DpwConfig {
+    let p = published::PFT;
     DpwConfig {
         tree_queries: QUERIES,
-        depth: 10,
-        exploration_constant: 90.0,
-        k_action: 20.0,
-        alpha_action: 1.0 / 20.0,
-        k_state: 6.0,
-        alpha_state: 1.0 / 55.0,
+        depth: published::DEPTH,
+        exploration_constant: p.c,
+        k_action: p.k_action,
+        alpha_action: p.alpha_action,
+        k_state: p.k_state,
+        alpha_state: p.alpha_state,
         enable_action_pw: true,
         ..Default::default()
     }

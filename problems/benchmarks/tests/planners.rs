@@ -3,7 +3,7 @@
 //! tag, and the same seed gives the same search.
 
 use mdh_belief::{ParticleFilter, ParticleFilterConfig};
-use mdh_benchmarks::{TagState, VdpTag2};
+use mdh_benchmarks::{TagState, VdpTag2, published};
 use mdh_core::{
     DecisionRule, HypothesisReward, HypothesisRewardKind, JointBelief, MdhBmdp, Planner,
     RandomPolicy, StateRollout, rng_from_seed,
@@ -31,14 +31,15 @@ fn angle_gap(a: f64, b: f64) -> f64 {
 fn pomcpow_heads_for_a_known_target() {
     let pomdp = VdpTag2::default();
     let s = known_state();
+    let pp = published::POMCPOW;
     let cfg = PomcpowConfig {
         tree_queries: 3000,
-        max_depth: 10,
-        criterion: MaxUcb { c: 100.0 },
-        k_action: 25.0,
-        alpha_action: 0.05,
-        k_observation: 6.0,
-        alpha_observation: 0.01,
+        max_depth: published::DEPTH,
+        criterion: MaxUcb { c: pp.c },
+        k_action: pp.k_action,
+        alpha_action: pp.alpha_action,
+        k_observation: pp.k_observation,
+        alpha_observation: pp.alpha_observation,
         ..Default::default()
     };
     let mut p = Pomcpow::new(pomdp.clone(), cfg, FoRollout(RandomPolicy)).unwrap();
@@ -85,13 +86,14 @@ fn pft_dpw_heads_for_a_known_target() {
         0,
     )
     .unwrap();
+    let pp = published::PFT;
     let cfg = DpwConfig {
         tree_queries: 2000,
-        exploration_constant: 90.0,
-        k_action: 20.0,
-        alpha_action: 0.05,
-        k_state: 6.0,
-        alpha_state: 1.0 / 55.0,
+        exploration_constant: pp.c,
+        k_action: pp.k_action,
+        alpha_action: pp.alpha_action,
+        k_state: pp.k_state,
+        alpha_state: pp.alpha_state,
         enable_action_pw: true,
         ..Default::default()
     };
