@@ -404,8 +404,8 @@ pub const FIELDS: &[&str] = &[
     "record_trace",
 ];
 
-/// One point of the sweep: a hypothesis reward with its weight.
-
+/// Takes the top-level field `key` out of the parsed object (`null` as absent), with a type error
+/// naming the field.
 fn field<T: DeserializeOwned>(
     map: &mut serde_json::Map<String, serde_json::Value>,
     key: &str,
