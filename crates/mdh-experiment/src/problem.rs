@@ -11,10 +11,10 @@
 use crate::error::{ConfigError, ExperimentError};
 use crate::record::EpisodeOutput;
 use crate::reference::Reference;
-use crate::run::{Job, Labels, run_bmdp, run_bmdp_without_likelihood};
+use crate::run::{Job, Labels, RootReduction, run_bmdp, run_bmdp_without_likelihood};
 use crate::schema::{BeliefConfig, BeliefKind, ParticleFilterOptions, ProblemConfig, short};
 use crate::spec::{ProblemEntry, ProblemFacts, ResolvedProblem, Spec, unsupported_belief};
-use mdh_belief::{UkfConfig, gm_ukf, mm_factored_pf, mm_pf};
+use mdh_belief::{Ukf, UkfConfig, gm_ukf, mm_factored_pf, mm_pf};
 use mdh_core::{
     Actions, DecisionRule, FactoredPomdp, GaussianModel, MdhBmdp, ObservationModel, Pomdp,
     ReduceBelief, Updater,
@@ -240,19 +240,11 @@ impl<M: ObservationModel + Clone + Send + Sync + 'static> Beliefs<M> {
 
     /// A UKF per hypothesis over the model's `N`-dimensional Gaussian part with `K`-dimensional
     /// measurements (GM-UKF, `{"type": "ukf"}`).
-    pub fn ukf<const N: usize, const K: usize>(mut self) -> Self
+    pub fn ukf<const N: usize, const K: usize>(self) -> Self
     where
         M: GaussianModel<N, K>,
     {
-        self.ukf_dimension = Some(N);
-        self.ukf_has_likelihood = true;
-        self.ukf = Some(Arc::new(|cfg: UkfConfig| -> EpisodeFn<M> {
-            Arc::new(move |models, job| {
-                let bmdp = gm_ukf::<M, N, K>(models, cfg, job.spec.prior.clone(), job.reward())?;
-                run_bmdp(&bmdp, job, None)
-            })
-        }));
-        self
+        self.with_ukf::<N, K>(true, run_bmdp::<Ukf<M, N, K>>)
     }
 }
 
@@ -269,21 +261,42 @@ impl<M: Pomdp + Clone + Send + Sync + 'static> Beliefs<M> {
     /// has no particle likelihood (`ObservationModel`): every planner but `pomcpow`, which
     /// weights its particles by that likelihood (a config asking for it is refused, naming
     /// `planner.type`).
-    pub fn ukf_without_likelihood<const N: usize, const K: usize>(mut self) -> Self
+    pub fn ukf_without_likelihood<const N: usize, const K: usize>(self) -> Self
+    where
+        M: GaussianModel<N, K>,
+    {
+        self.with_ukf::<N, K>(false, run_bmdp_without_likelihood::<Ukf<M, N, K>>)
+    }
+
+    /// The GM-UKF entry: a UKF with the config's options per hypothesis model, its episode run
+    /// by `run` (with or without the planners that need an observation likelihood).
+    fn with_ukf<const N: usize, const K: usize>(
+        mut self,
+        has_likelihood: bool,
+        run: BmdpRun<Ukf<M, N, K>>,
+    ) -> Self
     where
         M: GaussianModel<N, K>,
     {
         self.ukf_dimension = Some(N);
-        self.ukf_has_likelihood = false;
-        self.ukf = Some(Arc::new(|cfg: UkfConfig| -> EpisodeFn<M> {
+        self.ukf_has_likelihood = has_likelihood;
+        self.ukf = Some(Arc::new(move |cfg: UkfConfig| -> EpisodeFn<M> {
             Arc::new(move |models, job| {
                 let bmdp = gm_ukf::<M, N, K>(models, cfg, job.spec.prior.clone(), job.reward())?;
-                run_bmdp_without_likelihood(&bmdp, job, None)
+                run(&bmdp, job, None)
             })
         }));
         self
     }
 }
+
+/// How an episode of an MDH-BMDP over updaters `U` is run (`run_bmdp` or
+/// `run_bmdp_without_likelihood`).
+type BmdpRun<U> = for<'a, 'b> fn(
+    &'a MdhBmdp<U>,
+    &'a Job<'b, <U as Updater>::Model>,
+    RootReduction<'a, <U as Updater>::Belief>,
+) -> Result<EpisodeOutput, ExperimentError>;
 
 /// Labels and plan-change test of a problem for one episode (hypothesis 0's model at hand).
 struct AdapterLabels<'a, P: Problem> {
