@@ -32,7 +32,7 @@
 //! block of docs/experiments/vdptrack.md and the figures go to
 //! docs/experiments/figures/calibration/; otherwise both go to results/calibration/.
 
-use crate::experiment::{load_average, rewrite_block, root, threads_value};
+use crate::common::{load_average, rewrite_block, root, threads_value};
 use mdh_belief::{ParticleFilterConfig, mm_factored_pf, mm_pf};
 use mdh_core::{
     Actions, DecisionRule, FactoredPomdp, HypothesisReward, HypothesisRewardKind, MdhBmdp,

@@ -27,6 +27,7 @@
 use mdh_core::HypothesisRewardKind;
 use mdh_experiment::results::{binomial_se, markdown_table, ms, steps_cell, success_in_time};
 use mdh_experiment::{RunOptions, Spec, SummaryRow, figures};
+use crate::common::{load_average, rewrite_block, root};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -119,13 +120,6 @@ struct Done {
     rows: Vec<SummaryRow>,
     wall_s: f64,
     folder: PathBuf,
-}
-
-pub(crate) fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("."))
 }
 
 fn run_one(
@@ -487,22 +481,6 @@ fn planners(args: PlannerArgs) -> Result<(), String> {
     )
 }
 
-/// Replaces the text between the `<!-- name -->` and `<!-- /name -->` lines of a doc.
-pub(crate) fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), String> {
-    let old = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let (start, end) = (format!("<!-- {name} -->\n"), format!("<!-- /{name} -->"));
-    let (Some(i), Some(j)) = (old.find(&start), old.find(&end)) else {
-        return Err(format!(
-            "{}: no {start:?} ... {end:?} block to rewrite",
-            path.display()
-        ));
-    };
-    let new = format!("{}{text}{}", &old[..i + start.len()], &old[j..]);
-    std::fs::write(path, new).map_err(|e| format!("{}: {e}", path.display()))?;
-    eprintln!("xtask: wrote {}", path.display());
-    Ok(())
-}
-
 /// The summary of the runs stored for `config` (in `results/<name>`), without running any:
 /// an unfinished experiment is summarised as it is.
 fn stored_rows(config: &Path) -> Result<Done, String> {
@@ -524,12 +502,6 @@ fn stored_rows(config: &Path) -> Result<Done, String> {
         wall_s: 0.0,
         folder,
     })
-}
-
-/// The value of a `--threads` option.
-pub(crate) fn threads_value(v: Option<&String>) -> Result<usize, String> {
-    v.and_then(|n| n.parse().ok())
-        .ok_or_else(|| "--threads needs a number".to_string())
 }
 
 /// The particle counts per tree node of `cargo xtask experiment tree-particles`.
@@ -830,14 +802,6 @@ const PAPER_CONFIGS: &[(&str, &str)] = &[
          [-0.5, 0)^2 and a decision step of 0.1 (dt 0.05 x 2 RK4 substeps).",
     ),
 ];
-
-/// The 1-minute load average, as the machine's load at the start of a run ("unknown" off Linux).
-pub(crate) fn load_average() -> String {
-    std::fs::read_to_string("/proc/loadavg")
-        .ok()
-        .and_then(|s| s.split_whitespace().next().map(str::to_string))
-        .unwrap_or_else(|| "unknown".into())
-}
 
 /// Entry point of `cargo xtask experiment`.
 pub fn main(e: Experiment) -> Result<(), String> {

@@ -8,6 +8,7 @@
 //!   study of VDPTrack's hypothesis belief (module [`calibration`]).
 
 mod calibration;
+mod common;
 mod experiment;
 mod validate;
 
