@@ -24,10 +24,10 @@
 //! Results go to `results/<config name>/` (as `mdh run`): an interrupted run continues where it
 //! stopped (seeds fix every run), `--fresh` starts it over.
 
+use crate::common::{load_average, rewrite_block, root};
 use mdh_core::HypothesisRewardKind;
 use mdh_experiment::results::{binomial_se, markdown_table, ms, steps_cell, success_in_time};
 use mdh_experiment::{RunOptions, Spec, SummaryRow, figures};
-use crate::common::{load_average, rewrite_block, root};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
