@@ -179,3 +179,38 @@ fn messages_and_hints_carry_the_binary_s_own_name() {
     assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: my-tool"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `mdh tune`: a target outside (0, 1) exits 1 naming it, a missing target is a usage error, and
+/// a tune whose kinds reach no target writes its report and exits 1 saying the best found.
+#[test]
+fn tune_names_a_bad_target_and_exits_1_when_no_weight_reaches_it() {
+    let toy = toy();
+    let toy = toy.to_str().unwrap();
+    let dir = std::env::temp_dir().join(format!("mdh-cli-tune-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.to_str().unwrap();
+    let o = mdh(&["tune", toy, "--output", out]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--target"), "{}", stderr(&o));
+    let o = mdh(&["tune", toy, "--target", "1.5", "--output", out]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("target"), "{}", stderr(&o));
+    // The toy's random planner succeeds in time in about a third of the runs whatever w is.
+    let o = mdh(&[
+        "tune",
+        toy,
+        "--target",
+        "0.95",
+        "--budget",
+        "40",
+        "--grid-points",
+        "5",
+        "--quiet",
+        "--output",
+        out,
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("best found"), "{}", stderr(&o));
+    assert!(dir.join("tune.md").is_file() && dir.join("tune.json").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -65,6 +65,43 @@ enum Command {
         #[arg(long, value_enum)]
         compare: Option<Compare>,
     },
+    /// Choose w per hypothesis-reward kind of a config: the weight of best mean base reward whose
+    /// success in time reaches --target, by an adaptive search over a log-spaced grid of
+    /// weights (mdh-tune). Its runs are ordinary run records in OUTPUT (default: the config's
+    /// output + "-tune"), so an interrupted tune resumes; writes tune.md, tune.json and one plot
+    /// per kind. Exits 1 when a kind reaches the target at no tried weight (the report says the
+    /// best found).
+    Tune {
+        /// The JSON config file (its sweep's reward kinds other than "none" are tuned).
+        config: PathBuf,
+        /// The success rate in time to reach, in (0, 1).
+        #[arg(long)]
+        target: f64,
+        /// The smallest candidate weight [default: 1].
+        #[arg(long)]
+        min_weight: Option<f64>,
+        /// The largest candidate weight [default: the kind's largest weight in the sweep].
+        #[arg(long)]
+        max_weight: Option<f64>,
+        /// Runs per reward kind at most.
+        #[arg(long, default_value_t = 120)]
+        budget: usize,
+        /// Candidate weights per kind (log-spaced over the range).
+        #[arg(long, default_value_t = 49)]
+        grid_points: usize,
+        /// Worker threads (0 = one per core); the result is the same for any count.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Output folder.
+        #[arg(long)]
+        output: Option<PathBuf>,
+        /// Start the tune's runs file over.
+        #[arg(long)]
+        fresh: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Check a config without running it.
     Check {
         /// The JSON config file.
@@ -211,7 +248,10 @@ fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
 
 /// Runs one parsed command line.
 pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
-    if matches!(cli.command, Command::Run { .. } | Command::Check { .. }) {
+    if matches!(
+        cli.command,
+        Command::Run { .. } | Command::Check { .. } | Command::Tune { .. }
+    ) {
         // The vector level is an environment setting, not a config field: a bad MDH_SIMD is
         // reported as itself, before any config is read.
         mdh_core::Vectorizer::from_env()?;
@@ -255,6 +295,52 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
                 );
             }
             print_outcome(&spec, &out, compare);
+            Ok(())
+        }
+        Command::Tune {
+            config,
+            target,
+            min_weight,
+            max_weight,
+            budget,
+            grid_points,
+            threads,
+            output,
+            fresh,
+            quiet,
+        } => {
+            let cfg = Config::from_file(&config)?;
+            let opts = crate::tune::TuneOptions {
+                min_weight,
+                max_weight,
+                budget,
+                grid_points,
+                run: RunOptions {
+                    threads,
+                    shard: Shard::ALL,
+                    fresh,
+                    quiet,
+                    output,
+                },
+                ..crate::tune::TuneOptions::new(target)
+            };
+            let start = std::time::Instant::now();
+            let out = crate::tune::tune(&cfg, registry, &opts)?;
+            println!("{}", out.report.to_markdown());
+            eprintln!(
+                "{}: {} runs done now, in {:.1} s; results: {}",
+                cfg.name,
+                out.ran,
+                start.elapsed().as_secs_f64(),
+                out.folder.display()
+            );
+            for f in &out.files {
+                println!("  {}", f.display());
+            }
+            for k in &out.report.kinds {
+                k.chosen()
+                    .map_err(|e| ExperimentError::Usage(e.to_string()))?;
+            }
             Ok(())
         }
         Command::Check { config } => {

@@ -117,6 +117,25 @@ fn check_folder(folder: &Path, spec: &Spec) -> Result<(), ExperimentError> {
 /// (for the whole experiment) writes the summary and plots. Nothing is written or deleted before
 /// every check has passed.
 pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, ExperimentError> {
+    run_selected(spec, opts, None)
+}
+
+/// [`run_experiment`] for the given units only (of this shard; their seeds are the ordinary
+/// ones), without the summary and plots: for a caller that chooses which runs to make, as `mdh
+/// tune` does. The returned records are those of these units, finished now or before.
+pub fn run_units(
+    spec: &Spec,
+    opts: &RunOptions,
+    units: &[Unit],
+) -> Result<Outcome, ExperimentError> {
+    run_selected(spec, opts, Some(units))
+}
+
+fn run_selected(
+    spec: &Spec,
+    opts: &RunOptions,
+    only: Option<&[Unit]>,
+) -> Result<Outcome, ExperimentError> {
     if opts.threads > mdh_sim::runner::MAX_THREADS {
         return Err(mdh_sim::SimError::Threads(opts.threads).into());
     }
@@ -161,7 +180,11 @@ pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, Experim
     };
     files::write_atomic(&cfg_path, &resolved_config_text(spec, &folder)?)?;
 
-    let units = opts.shard.select(&spec.units());
+    let mut units = opts.shard.select(&spec.units());
+    if let Some(only) = only {
+        let wanted: std::collections::BTreeSet<Unit> = only.iter().copied().collect();
+        units.retain(|u| wanted.contains(u));
+    }
     let done: std::collections::BTreeSet<Unit> = existing.iter().map(RunRecord::unit).collect();
     let total = units.len();
     let todo: Vec<Unit> = units
@@ -189,7 +212,7 @@ pub fn run_experiment(spec: &Spec, opts: &RunOptions) -> Result<Outcome, Experim
         .chain(collected.into_sorted())
         .collect();
     records.sort_by_key(RunRecord::unit);
-    let (summary, files) = if opts.shard.count == 1 {
+    let (summary, files) = if opts.shard.count == 1 && only.is_none() {
         let (rows, files) = finalize(&folder, spec, &records)?;
         (Some(rows), files)
     } else {

@@ -19,6 +19,8 @@
 //!   ([`reports::results`]), SVG plots ([`reports::plots`]), the panels of the paper's Figures 2
 //!   and 3 and comparisons across folders ([`reports::figures`]).
 //! * [`folder`]: an output folder's commands ([`run_experiment`], [`merge`], [`report`]).
+//! * [`tune`]: `mdh tune`, the weight `w` per reward kind for a target success rate, its runs
+//!   those of a derived config in an ordinary folder (mdh-tune's search).
 //! * [`cli`]: the `mdh` command line over any registry ([`cli::main_with`]), so an outside crate
 //!   gets `run`, `check`, `merge` and `report` for its own problems.
 //!
@@ -39,11 +41,12 @@ pub mod run;
 pub mod schema;
 pub mod spec;
 pub mod store;
+pub mod tune;
 
 pub use error::{ConfigError, ExperimentError};
 pub use folder::{
     Outcome, RunOptions, finalize, load_folder, load_folder_spec, merge, report,
-    resolved_config_text, run_experiment,
+    resolved_config_text, run_experiment, run_units,
 };
 pub use mdh_sim::{Shard, Unit};
 pub use problem::{Beliefs, Problem};
