@@ -179,6 +179,12 @@ impl<const B: usize> Lanes<B> {
     }
 }
 
+/// `B x N` standard normal draws, row by row: the order of `B` calls that draw `N` each.
+#[inline]
+fn normals<const B: usize, const N: usize, R: Rng + ?Sized>(rng: &mut R) -> [[f64; N]; B] {
+    std::array::from_fn(|_| std::array::from_fn(|_| rng.sample(StandardNormal)))
+}
+
 /// The beam (0-based) whose sector `(45k, 45(k+1)]` degrees holds the bearing of `p` seen from the
 /// origin: the paper's beam `k + 1` with sector `(45(k-1), 45k]`. Decided by exact comparisons of
 /// the coordinates (no `atan2` rounding at sector edges); bearing 0 (and the origin itself) is in
@@ -481,6 +487,9 @@ impl Pomdp for VdpTrack {
         // out of the dispatched function).
         let (rk4s, substeps) = (self.rk4, self.params.substeps);
         let sigma = self.params.process_noise_std;
+        // The batch's normals first, in one tight loop and in the per-call order (state by
+        // state, object by object, x before y), so the generator's state stays in registers.
+        let z = &normals::<B, { 2 * OBJECTS }, R>(rng);
         let mut next = [VdpState::new([Vector2::zeros(); OBJECTS], 0); B];
         let out = &mut next;
         self.simd.run(
@@ -492,10 +501,9 @@ impl Pomdp for VdpTrack {
                         rk4.step_lanes(x, y);
                     }
                 }
-                for (i, (n, s)) in out.iter_mut().zip(s).enumerate() {
+                for (i, ((n, s), z)) in out.iter_mut().zip(s).zip(z).enumerate() {
                     for (k, p) in n.pos.iter_mut().enumerate() {
-                        let nx: f64 = rng.sample(StandardNormal);
-                        let ny: f64 = rng.sample(StandardNormal);
+                        let (nx, ny) = (z[2 * k], z[2 * k + 1]);
                         *p = Vector2::new(lanes.x[k][i] + sigma * nx, lanes.y[k][i] + sigma * ny);
                     }
                     n.t = s.t + 1;
@@ -845,6 +853,34 @@ mod tests {
                 }
                 assert_eq!(r1.random::<u64>(), r2.random::<u64>());
             }
+        }
+    }
+
+    /// Joint batches of `B` against one reference transition per state: the same positions and
+    /// the generator in the same state afterwards (the batch's normals are drawn up front).
+    fn check_joint_batches<const B: usize>(m: &VdpTrack, states: &[VdpState]) {
+        for (seed, batch) in states.chunks_exact(B).enumerate() {
+            let batch: [&VdpState; B] = std::array::from_fn(|i| &batch[i]);
+            let mut r1 = rng_from_seed(200 + seed as u64);
+            let mut r2 = rng_from_seed(200 + seed as u64);
+            for (g, s) in m.transitions(batch, &0, &mut r1).iter().zip(batch) {
+                let want = reference_transition(m, s, &mut r2);
+                assert_eq!(g.t, want.t);
+                assert!(g.pos.iter().zip(&want.pos).all(|(a, b)| same(a, b)));
+            }
+            assert_eq!(r1.random::<u64>(), r2.random::<u64>());
+        }
+    }
+
+    /// The filters' batch sizes (32, 8, 1) at every vector level, every noise rule.
+    #[test]
+    fn joint_batches_of_every_size_draw_the_per_particle_normals() {
+        for m in models() {
+            let mut rng = rng_from_seed(12);
+            let states: Vec<VdpState> = (0..96).map(|_| m.initial_state(&mut rng)).collect();
+            check_joint_batches::<32>(&m, &states);
+            check_joint_batches::<8>(&m, &states);
+            check_joint_batches::<1>(&m, &states[..5]);
         }
     }
 
