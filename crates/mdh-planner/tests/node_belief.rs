@@ -249,4 +249,3 @@ fn calibration_errors_shrink_as_the_bag_grows() {
     assert!(cs[0].entropy_mae > 0.1, "{cs:?}");
     assert!(cs[3].entropy_mae < 0.03, "{cs:?}");
 }
-
