@@ -782,6 +782,17 @@ const PAPER_CONFIGS: &[(&str, &str)] = &[
          not look at the object of interest before tau, panel B = 1.1, a UKF per hypothesis.",
     ),
     (
+        "vdptrack-pomcpow",
+        "Table 1's VDPTrack rows planned by MdhPomcpow (POMCPOW over (hypothesis, state) \
+         particles, a node b_H from bags of 64 particles per hypothesis; docs/experiments/planners.md) \
+         at the paper's 1,000 queries per step, from the same joint MM-PF.",
+    ),
+    (
+        "sda-pomcpow",
+        "Table 1's SDA rows planned by MdhPomcpow at the paper's 1,000 queries per step, from the \
+         same GM-UKF (`check_repeat_obs` false).",
+    ),
+    (
         "vdptrack-factored",
         "Our filter: one particle set per object (250 each), plus common random numbers across \
          the hypotheses' filters. The README's headline rows.",
