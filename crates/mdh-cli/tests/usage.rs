@@ -143,6 +143,20 @@ fn run_never_writes_over_its_own_input_config() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Runs a freshly copied binary. While another test thread forks, the child can briefly hold the
+/// copy's write handle, and exec fails with "text file busy": wait and try again.
+fn output_of_copy(c: &mut Command) -> Output {
+    for _ in 0..50 {
+        match c.output() {
+            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            r => return r.unwrap(),
+        }
+    }
+    c.output().unwrap()
+}
+
 #[test]
 fn messages_and_hints_carry_the_binary_s_own_name() {
     // An outside binary built with `main_with` is the same program under another name.
@@ -153,29 +167,25 @@ fn messages_and_hints_carry_the_binary_s_own_name() {
     std::fs::copy(env!("CARGO_BIN_EXE_mdh"), &tool).unwrap();
     let out = dir.join("out");
     let toy = toy();
-    let o = Command::new(&tool)
-        .args([
-            "run",
-            toy.to_str().unwrap(),
-            "--shard",
-            "1/2",
-            "--runs",
-            "1",
-            "--quiet",
-        ])
-        .args(["--output", out.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let mut o = Command::new(&tool);
+    o.args([
+        "run",
+        toy.to_str().unwrap(),
+        "--shard",
+        "1/2",
+        "--runs",
+        "1",
+        "--quiet",
+    ])
+    .args(["--output", out.to_str().unwrap()]);
+    let o = output_of_copy(&mut o);
     assert!(o.status.success(), "{}", stderr(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("run `my-tool merge"), "{stdout}");
-    let o = Command::new(&tool)
-        .args(["check", "/no/such/config.json"])
-        .output()
-        .unwrap();
+    let o = output_of_copy(Command::new(&tool).args(["check", "/no/such/config.json"]));
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).starts_with("my-tool: "), "{}", stderr(&o));
-    let o = Command::new(&tool).arg("--help").output().unwrap();
+    let o = output_of_copy(Command::new(&tool).arg("--help"));
     assert!(String::from_utf8_lossy(&o.stdout).contains("Usage: my-tool"));
     let _ = std::fs::remove_dir_all(&dir);
 }
