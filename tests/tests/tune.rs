@@ -8,8 +8,8 @@ use mdh_tests::{scratch, toy_config};
 
 fn options(target: f64, dir: &std::path::Path, threads: usize) -> TuneOptions {
     TuneOptions {
-        budget: 40,
-        grid_points: 9,
+        budget: Some(40),
+        grid_points: Some(9),
         max_weight: Some(20.0),
         run: RunOptions {
             threads,

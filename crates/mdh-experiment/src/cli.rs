@@ -83,12 +83,12 @@ enum Command {
         /// The largest candidate weight [default: the kind's largest weight in the sweep].
         #[arg(long)]
         max_weight: Option<f64>,
-        /// Runs per reward kind at most.
-        #[arg(long, default_value_t = 120)]
-        budget: usize,
-        /// Candidate weights per kind (log-spaced over the range).
-        #[arg(long, default_value_t = 49)]
-        grid_points: usize,
+        /// Runs per reward kind at most [default: 120].
+        #[arg(long)]
+        budget: Option<usize>,
+        /// Candidate weights per kind, log-spaced over the range [default: 49].
+        #[arg(long)]
+        grid_points: Option<usize>,
         /// Worker threads (0 = one per core); the result is the same for any count.
         #[arg(long, default_value_t = 0)]
         threads: usize,

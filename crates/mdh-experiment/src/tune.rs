@@ -29,24 +29,23 @@ pub struct TuneOptions {
     pub min_weight: Option<f64>,
     /// The largest candidate weight (default: the kind's largest weight in the config's sweep).
     pub max_weight: Option<f64>,
-    /// Runs per reward kind at most.
-    pub budget: usize,
-    /// Candidate weights per kind, log-spaced over the range.
-    pub grid_points: usize,
+    /// Runs per reward kind at most (default: mdh-tune's, 120).
+    pub budget: Option<usize>,
+    /// Candidate weights per kind, log-spaced over the range (default: mdh-tune's, 49).
+    pub grid_points: Option<usize>,
     /// How the runs are made (threads, progress, output folder; `fresh` starts over).
     pub run: RunOptions,
 }
 
 impl TuneOptions {
-    /// mdh-tune's defaults (budget 120 runs per kind, 49 candidate weights) for `target`.
+    /// mdh-tune's defaults for `target`.
     pub fn new(target: f64) -> Self {
-        let d = TuneSettings::new(target, 1.0, 2.0);
         Self {
             target,
             min_weight: None,
             max_weight: None,
-            budget: d.budget,
-            grid_points: d.grid_points,
+            budget: None,
+            grid_points: None,
             run: RunOptions::default(),
         }
     }
@@ -97,8 +96,8 @@ pub fn derived_config(
             opts.min_weight.unwrap_or(1.0),
             opts.max_weight.unwrap_or(top),
         );
-        s.budget = opts.budget;
-        s.grid_points = opts.grid_points;
+        s.budget = opts.budget.unwrap_or(s.budget);
+        s.grid_points = opts.grid_points.unwrap_or(s.grid_points);
         s.validate()
             .map_err(|e| ExperimentError::Usage(format!("{}: {e}", kind.name())))?;
         tuned.push((kind, s));
@@ -106,7 +105,7 @@ pub fn derived_config(
     let mut derived = config.clone();
     derived.name = format!("{}-tune", config.name);
     derived.output = format!("{}-tune", config.output);
-    derived.runs = opts.budget;
+    derived.runs = tuned[0].1.budget;
     derived.sweep = tuned
         .iter()
         .map(|(kind, s)| SweepEntry {
@@ -140,7 +139,6 @@ pub fn tune(
         let mut runs = FolderRuns {
             spec: &spec,
             first_point: i * settings.grid_points,
-            grid: settings.grid(),
             run: run.clone(),
             ran: 0,
         };
@@ -166,7 +164,6 @@ pub fn tune(
 struct FolderRuns<'a> {
     spec: &'a Spec,
     first_point: usize,
-    grid: Vec<f64>,
     run: RunOptions,
     ran: usize,
 }
@@ -175,10 +172,8 @@ impl FolderRuns<'_> {
     fn unit(&self, t: &Trial) -> Result<Unit, ExperimentError> {
         let point = self.first_point + t.point;
         // The grid the tuner asks from is the one the derived sweep holds.
-        match (self.spec.points.get(point), self.grid.get(t.point)) {
-            (Some(p), Some(w)) if p.weight == *w && t.weight == *w => {
-                Ok(Unit { point, run: t.run })
-            }
+        match self.spec.points.get(point) {
+            Some(p) if p.weight == t.weight => Ok(Unit { point, run: t.run }),
             _ => Err(ExperimentError::Usage(format!(
                 "trial at w = {} (grid point {}) is not sweep point {point} of the tune's config",
                 t.weight, t.point

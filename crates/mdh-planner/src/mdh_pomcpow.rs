@@ -44,17 +44,18 @@
 //! `w rho_H(m)` = [`HypothesisReward::weighted`] of `b_H(m)`, with the decision state of the
 //! path: the root's real decision, else the first node on the path from the root that counts as
 //! decided. A node counts as decided only when its `b_H` passes the [`mdh_core::DecisionRule`]
-//! *and* every hypothesis in play (node probability at least [`IN_PLAY`] times `eps`) has an effective sample
-//! size of at least `min_ess` in its cloud (after a resample, copies of one particle count once:
-//! the ESS is scaled by the parent's effective share), and the leave-one-out left particles;
-//! otherwise it inherits its parent's decision state. So
-//! the resolution-time reward is paid once per path, only while `t <= tau`, and never on the word
-//! of one or two particles.
+//! *and* every hypothesis in play (node probability at least [`IN_PLAY`] times `eps`) has an
+//! effective sample size of at least `min_ess` in its cloud (after a resample, copies of one
+//! particle count once: the ESS is scaled by the parent's effective share), and the
+//! leave-one-out left particles; otherwise it inherits its parent's decision state. So the
+//! resolution-time reward is paid once per path, only while `t <= tau`, and never on the word of
+//! one or two particles.
 //!
 //! **Cost.** A widening step costs `n M` likelihood evaluations, an action's first simulation
-//! `n M` model steps; elsewhere a query moves single particles. DPW over an MM-PF pays a full
-//! `n x particles` belief update per new node. `M` trades query rate for calibration
-//! (docs/experiments/planners.md).
+//! `n M` model steps (only a node's first simulated action when every model's transition ignores
+//! the action, [`Pomdp::transition_ignores_action`]: its actions share one bag); elsewhere a
+//! query moves single particles. DPW over an MM-PF pays a full `n x particles` belief update per
+//! new node. `M` trades query rate for calibration (docs/experiments/planners.md).
 
 use crate::budget::{Budget, run_queries};
 use crate::tree::{Arena, best_by_q, check_action_space, check_reward, check_value, widens};
@@ -1012,11 +1013,9 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomc
     /// independent draws from the real `b_x[h]`; below, the parent's cloud of `h` itself with its
     /// weights while its effective size is at least `M / 2`, else a systematic resample of it
     /// (equal weights), as a particle filter does. Each bag particle remembers the cloud
-    /// particle it descends from, for the leave-one-out of [`score`](Self::score).
-    /// Draws action node `anode`'s bag at its first simulation (see the module docs): per
-    /// hypothesis `M` particles from the parent node's cloud, each stepped by its hypothesis'
-    /// model in batches of [`BAG_BATCH`]. When the models' transitions ignore the action, the
-    /// node's actions share the bag of the first one drawn.
+    /// particle it descends from, for the leave-one-out of [`score`](Self::score). The particles
+    /// are stepped in batches of [`BAG_BATCH`]; when the models' transitions ignore the action,
+    /// the node's actions share the bag of the first one drawn.
     fn ensure_bag<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
         &mut self,
         root: &B,
