@@ -320,6 +320,8 @@ struct Resolved<P: Problem> {
     problem: P,
     params: P::Params,
     facts: ProblemFacts,
+    /// The models' discount factor.
+    discount: f64,
     canonical: ProblemConfig,
     /// The config's belief, bound.
     episode: EpisodeFn<P::Model>,
@@ -336,6 +338,9 @@ impl<P: Problem> ResolvedProblem for Resolved<P> {
     }
     fn facts(&self) -> ProblemFacts {
         self.facts
+    }
+    fn discount(&self) -> f64 {
+        self.discount
     }
     fn ukf_dimension(&self) -> Option<usize> {
         self.ukf_dimension
@@ -431,6 +436,7 @@ impl<P: Problem> ProblemEntry for P {
             .hypotheses(&params)
             .map_err(|e| ConfigError::from_core("problem", e))?;
         check_facts(self.name(), &facts, &models)?;
+        let discount = models.first().map_or(1.0, Pomdp::discount);
         let canonical = match serde_json::to_value(&params) {
             Ok(serde_json::Value::Object(params)) => ProblemConfig {
                 kind: config.kind.clone(),
@@ -450,6 +456,7 @@ impl<P: Problem> ProblemEntry for P {
             problem: self.clone(),
             params,
             facts,
+            discount,
             canonical,
             episode,
             ukf_dimension: beliefs.ukf_dimension,

@@ -118,6 +118,8 @@ pub trait ResolvedProblem: Send + Sync {
     fn canonical(&self) -> ProblemConfig;
     /// Hypothesis and action counts, horizon.
     fn facts(&self) -> ProblemFacts;
+    /// The discount factor `gamma` of the problem's models (for the discounted return of a run).
+    fn discount(&self) -> f64;
     /// The dimension a UKF filters, when the problem supports one.
     fn ukf_dimension(&self) -> Option<usize>;
     /// The size of one state in memory (for the particle filters' memory estimate).

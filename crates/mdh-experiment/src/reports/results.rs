@@ -4,8 +4,8 @@
 use crate::error::ExperimentError;
 use crate::record::RunRecord;
 use crate::reference::Reference;
-use crate::spec::{Spec, point_label};
-use mdh_core::HypothesisRewardKind;
+use crate::spec::{Spec, SweepPoint, point_label};
+use mdh_core::{Decision, HypothesisRewardKind};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -77,6 +77,10 @@ pub struct SummaryRow {
     pub runs: usize,
     /// Discounted base reward with the true states.
     pub base_reward: MeanSem,
+    /// Discounted return under the point's objective, base reward plus `w rho_H`
+    /// ([`discounted_return`]): what the planner maximises. `None` for a negative-entropy point
+    /// whose records hold no trace.
+    pub discounted_return: Option<MeanSem>,
     /// Step of the decision, over the runs that made one.
     pub steps_to_decide: MeanSem,
     /// Runs with a decision.
@@ -115,6 +119,40 @@ fn mean_action_counts(rs: &[&RunRecord]) -> std::collections::BTreeMap<String, f
     out
 }
 
+/// A run's discounted return under its sweep point's objective: its discounted base reward (with
+/// the true states) plus `sum_k gamma^k w rho_H(k)`, where `rho_H(k)` is the hypothesis reward
+/// of step `k`'s transition as the MDH-BMDP pays it ([`mdh_core::HypothesisReward::weighted`]:
+/// the negative entropy of `b_H` after the step, or the resolution-time reward at the step that
+/// made the decision). This is the objective the planner maximises, so two planners are compared
+/// on it as well as on base reward and success: a planner may rightly spend base reward to decide
+/// earlier when `w` pays for it. `None` when the point's reward needs `b_H` at every step (negative
+/// entropy) and the record holds no trace of them.
+pub fn discounted_return(point: &SweepPoint, record: &RunRecord, gamma: f64) -> Option<f64> {
+    let m = &record.metrics;
+    let reward = &point.hypothesis_reward;
+    if reward.kind() == HypothesisRewardKind::NegativeEntropy && record.trace.len() != m.steps {
+        return None;
+    }
+    let decision = m.decision.as_ref().map(|d| Decision {
+        hypothesis: d.hypothesis,
+        t: d.t,
+        probability: d.probability,
+    });
+    let decided_by = |t: usize| decision.filter(|d| d.t <= t);
+    let t0 = record.trace.first().map_or(0, |s| s.t);
+    let (mut total, mut discount) = (m.discounted_base_reward, 1.0);
+    for k in 0..m.steps {
+        let probs = record
+            .trace
+            .get(k)
+            .map_or(&[][..], |s| s.hypothesis_probs.as_slice());
+        let t = t0 + k;
+        total += discount * reward.weighted(probs, t + 1, decided_by(t), decided_by(t + 1));
+        discount *= gamma;
+    }
+    Some(total)
+}
+
 /// Summarises `records` (of any order) per sweep point of `spec`.
 pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
     spec.points
@@ -133,6 +171,9 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
                 .iter()
                 .map(|r| r.metrics.discounted_base_reward)
                 .collect();
+            let gamma = spec.problem.discount();
+            let returns: Option<Vec<f64>> =
+                rs.iter().map(|r| discounted_return(p, r, gamma)).collect();
             let decide: Vec<f64> = rs
                 .iter()
                 .filter_map(|r| r.metrics.decision.as_ref().map(|d| d.t as f64))
@@ -164,6 +205,7 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
                 weight: p.weight,
                 runs: n,
                 base_reward: MeanSem::of(&base),
+                discounted_return: returns.as_deref().map(MeanSem::of),
                 steps_to_decide: MeanSem::of(&decide),
                 runs_with_decision: decide.len(),
                 success_in_time_pct: pct(rs.iter().filter(|r| r.metrics.success_in_time).count()),
@@ -202,6 +244,8 @@ pub fn to_csv(rows: &[SummaryRow]) -> Result<String, ExperimentError> {
         "plan_changes_sem",
         "plan_time_ms",
         "queries_per_step",
+        "discounted_return_mean",
+        "discounted_return_sem",
     ];
     let actions = action_labels(rows.iter().flat_map(|r| r.actions_per_run.keys()));
     let bad = |e: csv::Error| ExperimentError::Mismatch(format!("summary.csv: {e}"));
@@ -235,6 +279,10 @@ pub fn to_csv(rows: &[SummaryRow]) -> Result<String, ExperimentError> {
             r.plan_changes.sem.to_string(),
             r.plan_time_ms.to_string(),
             r.queries_per_step.to_string(),
+            r.discounted_return
+                .map_or_else(String::new, |m| m.mean.to_string()),
+            r.discounted_return
+                .map_or_else(String::new, |m| m.sem.to_string()),
         ];
         w.write_record(fields.into_iter().chain(counts))
             .map_err(bad)?;
@@ -519,6 +567,109 @@ mod tests {
         assert_eq!(MeanSem::of(&[5.0]).sem, 0.0);
     }
 
+    /// A record of `steps` steps with discounted base reward -1, `b_H` = `probs` after every step
+    /// (no trace when `probs` is `None`) and a decision at belief step `decided_at`.
+    fn record(steps: usize, probs: Option<Vec<f64>>, decided_at: Option<usize>) -> RunRecord {
+        let trace = probs.map_or_else(Vec::new, |p| {
+            (0..steps)
+                .map(|t| crate::record::StepRecord {
+                    t,
+                    action: "a".into(),
+                    observation: serde_json::Value::Null,
+                    base_reward: 0.0,
+                    hypothesis_probs: p.clone(),
+                    root: vec![],
+                    queries: 0,
+                    plan_time_s: 0.0,
+                    plan_change: None,
+                    recoveries: 0,
+                })
+                .collect()
+        });
+        RunRecord {
+            config_hash: String::new(),
+            point: 0,
+            label: String::new(),
+            reward: HypothesisRewardKind::None,
+            weight: 0.0,
+            run: 0,
+            seed: 0,
+            metrics: mdh_sim::EpisodeMetrics {
+                true_hypothesis: 0,
+                steps,
+                discounted_base_reward: -1.0,
+                total_base_reward: -1.0,
+                decision: decided_at.map(|t| mdh_sim::DecisionRecord {
+                    t,
+                    hypothesis: 0,
+                    probability: 0.9,
+                    correct: true,
+                    in_time: t <= 4,
+                }),
+                success_in_time: false,
+                success_late: false,
+                probs_at_decision: None,
+                final_probs: vec![1.0],
+                plan_changes: 0,
+                mean_plan_time_s: 0.0,
+                mean_queries: 0.0,
+                recoveries: 0,
+            },
+            trace,
+            action_counts: Default::default(),
+            wall_time_s: 0.0,
+        }
+    }
+
+    fn point(kind: HypothesisRewardKind, w: f64) -> SweepPoint {
+        let rule = mdh_core::DecisionRule::new(0.2, 4).unwrap();
+        SweepPoint {
+            index: 0,
+            reward: kind,
+            weight: w,
+            hypothesis_reward: mdh_core::HypothesisReward::new(kind, w, rule).unwrap(),
+        }
+    }
+
+    #[test]
+    fn discounted_return_by_hand() {
+        use HypothesisRewardKind::{NegativeEntropy, ResolutionTime};
+        let g = 0.5;
+        // Resolution time, w 10, decided at belief step 3 (the transition of step 2): -1 + 10 g^2.
+        let res = point(ResolutionTime, 10.0);
+        let r = discounted_return(&res, &record(6, None, Some(3)), g).unwrap();
+        assert!((r - (-1.0 + 10.0 * 0.25)).abs() < 1e-12, "{r}");
+        // Decided after tau = 4: no resolution reward; decided in the initial belief: none either.
+        assert_eq!(
+            discounted_return(&res, &record(6, None, Some(5)), g),
+            Some(-1.0)
+        );
+        assert_eq!(
+            discounted_return(&res, &record(6, None, Some(0)), g),
+            Some(-1.0)
+        );
+        assert_eq!(
+            discounted_return(&res, &record(6, None, None), g),
+            Some(-1.0)
+        );
+        // Negative entropy, w 2, b_H = (0.5, 0.5) after both steps: -1 + 2 (-ln 2) (1 + g).
+        let ent = point(NegativeEntropy, 2.0);
+        let r = discounted_return(&ent, &record(2, Some(vec![0.5, 0.5]), None), g).unwrap();
+        let want = -1.0 - 2.0 * std::f64::consts::LN_2 * 1.5;
+        assert!((r - want).abs() < 1e-12, "{r} against {want}");
+        // Without a trace the entropy is unknown.
+        assert_eq!(discounted_return(&ent, &record(2, None, None), g), None);
+        // No hypothesis reward: the discounted base reward.
+        assert_eq!(
+            discounted_return(
+                &point(HypothesisRewardKind::None, 0.0),
+                &record(2, None, Some(1)),
+                g
+            ),
+            Some(-1.0)
+        );
+    }
+
     #[test]
     fn csv_has_one_line_per_row_and_quotes_what_needs_it() {
         let mut row = sample_row();
@@ -555,6 +706,7 @@ fn sample_row() -> SummaryRow {
             sem: 0.84,
             n: 50,
         },
+        discounted_return: None,
         steps_to_decide: MeanSem {
             mean: 20.0,
             sem: 1.0,
