@@ -684,7 +684,8 @@ fn head_to_head_table(problem: &str, series: &[Entry]) -> String {
     let points = series.first().map_or(0, |e| e.done.rows.len());
     let rows = (0..points).flat_map(|i| {
         series.iter().filter_map(move |Entry { name, done, .. }| {
-            let r = done.rows.get(i)?;
+            // A point with no stored run (an unfinished `--stored` summary) has no row.
+            let r = done.rows.get(i).filter(|r| r.runs > 0)?;
             Some(vec![
                 r.label.clone(),
                 name.clone(),
@@ -761,7 +762,12 @@ fn head_to_head_figures(problem: &str, series: &[Entry]) -> Vec<(&'static str, S
             .zip(&colors)
             .map(|(e, color)| BarSeries {
                 label: e.name.clone(),
-                values: e.done.rows.iter().map(|r| Some(f(r))).collect(),
+                values: e
+                    .done
+                    .rows
+                    .iter()
+                    .map(|r| (r.runs > 0).then(|| f(r)))
+                    .collect(),
                 color: Some(color.clone()),
             })
             .collect()
