@@ -1,4 +1,4 @@
-//! The unscented Kalman filter over a [`GaussianModel`].
+//! The unscented Kalman filter over a [`KalmanModel`] (every [`GaussianModel`] is one).
 //!
 //! Scaled sigma points (Wan & van der Merwe): with `n = N`, `lambda = alpha^2 (n + kappa) - n`,
 //! the `2n + 1` points are `m`, `m + c L_i`, `m - c L_i` for the columns `L_i` of the lower
@@ -426,230 +426,50 @@ fn log_det<const D: usize>(c: &Cholesky<f64, nalgebra::Const<D>>) -> f64 {
     2.0 * c.l_dirty().diagonal().iter().map(|d| d.ln()).sum::<f64>()
 }
 
-/// What one UKF step needs of a model. Implemented for the POMDP view ([`GaussianModel`], with
-/// the belief reward and no repeated transitions) and for the filter view ([`KalmanModel`]), so
-/// that the algorithm is written once.
-trait Core<const N: usize, const M: usize> {
-    /// The known part carried in the belief.
-    type Ctx: Clone;
-    type A;
-    type O;
-    /// The mean's sigma point through the transition: `f(x)`, the next context, `Q`, and the
-    /// belief reward of the step (0 without an observation).
-    fn centre(
-        &self,
-        c: &Self::Ctx,
-        x: &SVector<f64, N>,
-        a: &Self::A,
-        o: Option<&Self::O>,
-    ) -> (SVector<f64, N>, Self::Ctx, SMatrix<f64, N, N>, f64);
-    /// Every other sigma point of `xs` through the transition: `f(x)` into `ys`, the belief
-    /// reward into `rs` (0 without an observation).
-    fn points(
-        &self,
-        c: &Self::Ctx,
-        xs: &[SVector<f64, N>],
-        a: &Self::A,
-        o: Option<&Self::O>,
-        ys: &mut [SVector<f64, N>],
-        rs: &mut [f64],
-    );
-    fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N>;
-    fn residual_x(&self, x: &SVector<f64, N>, x_hat: &SVector<f64, N>) -> SVector<f64, N>;
-    fn z_count(&self, a: &Self::A, o: &Self::O) -> usize;
-    fn z(&self, a: &Self::A, o: &Self::O, k: usize) -> SVector<f64, M>;
-    fn hx(
-        &self,
-        c: &Self::Ctx,
-        x: &SVector<f64, N>,
-        a: &Self::A,
-        o: &Self::O,
-        k: usize,
-    ) -> SVector<f64, M>;
-    fn r(&self, a: &Self::A, o: &Self::O, k: usize) -> SMatrix<f64, M, M>;
-    fn residual_z(&self, z: &SVector<f64, M>, z_hat: &SVector<f64, M>) -> SVector<f64, M>;
-    fn z_mean(&self, points: &[SVector<f64, M>], w: &[f64]) -> SVector<f64, M>;
-    /// The posterior's context from the next context and the posterior mean.
-    fn finish(&self, c: Self::Ctx, mean: &SVector<f64, N>) -> Self::Ctx;
-}
+/// The reward of a sigma point's step: `(x_i, context after its transition) -> r_i`.
+type StepReward<'a, P, const N: usize, const M: usize> =
+    dyn Fn(&SVector<f64, N>, &<P as KalmanModel<N, M>>::Context) -> f64 + 'a;
 
-/// The POMDP view: contexts are full states.
-struct PomdpView<'a, P>(&'a P);
-
-impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Core<N, M> for PomdpView<'_, P> {
-    type Ctx = P::State;
-    type A = P::Action;
-    type O = P::Observation;
-    fn centre(
-        &self,
-        c: &P::State,
-        x: &SVector<f64, N>,
-        a: &P::Action,
-        o: Option<&P::Observation>,
-    ) -> (SVector<f64, N>, P::State, SMatrix<f64, N, N>, f64) {
-        let m = self.0;
-        let s0 = m.with_state_vector(c, x);
-        let next0 = m.mean_transition(&s0, a);
-        let r = o.map_or(0.0, |_| m.reward(&s0, a, &next0));
-        (m.state_vector(&next0), next0, m.process_noise(&s0, a), r)
-    }
-    /// Through [`GaussianModel::mean_transitions`], 8 points at a time, then 4, then one.
-    fn points(
-        &self,
-        c: &P::State,
-        xs: &[SVector<f64, N>],
-        a: &P::Action,
-        o: Option<&P::Observation>,
-        ys: &mut [SVector<f64, N>],
-        rs: &mut [f64],
-    ) {
-        let m = self.0;
-        let mut done = point_batches::<P, N, M, 8>(m, c, xs, a, o, ys, rs);
-        let (xs, ys, rs) = (&xs[done..], &mut ys[done..], &mut rs[done..]);
-        done = point_batches::<P, N, M, 4>(m, c, xs, a, o, ys, rs);
-        let (xs, ys, rs) = (&xs[done..], &mut ys[done..], &mut rs[done..]);
-        point_batches::<P, N, M, 1>(m, c, xs, a, o, ys, rs);
-    }
-    fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N> {
-        self.0.state_mean(points, w)
-    }
-    fn residual_x(&self, x: &SVector<f64, N>, x_hat: &SVector<f64, N>) -> SVector<f64, N> {
-        self.0.state_residual(x, x_hat)
-    }
-    fn z_count(&self, a: &P::Action, o: &P::Observation) -> usize {
-        self.0.measurement_count(a, o)
-    }
-    fn z(&self, a: &P::Action, o: &P::Observation, k: usize) -> SVector<f64, M> {
-        self.0.measurement(a, o, k)
-    }
-    fn hx(
-        &self,
-        c: &P::State,
-        x: &SVector<f64, N>,
-        a: &P::Action,
-        o: &P::Observation,
-        k: usize,
-    ) -> SVector<f64, M> {
-        self.0
-            .measurement_function(&self.0.with_state_vector(c, x), a, o, k)
-    }
-    fn r(&self, a: &P::Action, o: &P::Observation, k: usize) -> SMatrix<f64, M, M> {
-        self.0.measurement_noise(a, o, k)
-    }
-    fn residual_z(&self, z: &SVector<f64, M>, z_hat: &SVector<f64, M>) -> SVector<f64, M> {
-        self.0.measurement_residual(z, z_hat)
-    }
-    fn z_mean(&self, points: &[SVector<f64, M>], w: &[f64]) -> SVector<f64, M> {
-        self.0.measurement_mean(points, w)
-    }
-    fn finish(&self, c: P::State, mean: &SVector<f64, N>) -> P::State {
-        self.0.with_state_vector(&c, mean)
-    }
-}
-
-/// [`Core::points`] of the POMDP view for as many batches of `B` as `xs` holds; returns how many
-/// points it did.
+/// The sigma points `xs` (all but the mean) through [`KalmanModel::transitions`], `B` at a time
+/// for as many whole batches as `xs` holds: `f(x_i)` into `ys` and, with a `reward`, the step's
+/// reward from `x_i` to its next context into `rs`. Returns how many points it did.
 #[inline]
-fn point_batches<P: GaussianModel<N, M>, const N: usize, const M: usize, const B: usize>(
+fn point_batches<P: KalmanModel<N, M>, const N: usize, const M: usize, const B: usize>(
     m: &P,
-    c: &P::State,
+    c: &P::Context,
     xs: &[SVector<f64, N>],
     a: &P::Action,
-    o: Option<&P::Observation>,
+    reward: Option<&StepReward<'_, P, N, M>>,
     ys: &mut [SVector<f64, N>],
     rs: &mut [f64],
 ) -> usize {
-    let batches = xs.len() / B;
     for ((x, y), r) in xs
         .chunks_exact(B)
         .zip(ys.chunks_exact_mut(B))
         .zip(rs.chunks_exact_mut(B))
     {
-        let s: [P::State; B] = std::array::from_fn(|i| m.with_state_vector(c, &x[i]));
-        let sp = m.mean_transitions(s.each_ref(), a);
-        for i in 0..B {
-            r[i] = o.map_or(0.0, |_| m.reward(&s[i], a, &sp[i]));
-            y[i] = m.state_vector(&sp[i]);
+        let next = m.transitions::<B>(c, std::array::from_fn(|i| &x[i]), a);
+        for (i, (yi, ci)) in next.into_iter().enumerate() {
+            r[i] = reward.map_or(0.0, |f| f(&x[i], &ci));
+            y[i] = yi;
         }
     }
-    batches * B
+    xs.len() / B * B
 }
 
-/// The filter view: no reward, the context evolves by [`KalmanModel::next_context`].
-struct FilterView<'a, P>(&'a P);
-
-impl<P: KalmanModel<N, M>, const N: usize, const M: usize> Core<N, M> for FilterView<'_, P> {
-    type Ctx = P::Context;
-    type A = P::Action;
-    type O = P::Observation;
-    fn centre(
+impl<P: KalmanModel<N, M>, const N: usize, const M: usize> Ukf<P, N, M> {
+    /// One UKF step (module documentation); `o = None` predicts only. With a `reward` (the
+    /// updater's), the expected reward is `sum_i Wm_i reward(X_i, c_i)` over the prior's sigma
+    /// points `X_i` and the contexts `c_i` after their transitions; without one it is 0. The
+    /// posterior's context is the mean's next context.
+    fn run(
         &self,
-        c: &P::Context,
-        x: &SVector<f64, N>,
+        b: &GaussianBelief<P::Context, N>,
         a: &P::Action,
-        _: Option<&P::Observation>,
-    ) -> (SVector<f64, N>, P::Context, SMatrix<f64, N, N>, f64) {
-        let m = self.0;
-        (m.fx(c, x, a), m.next_context(c, x, a), m.q(c, x, a), 0.0)
-    }
-    fn points(
-        &self,
-        c: &P::Context,
-        xs: &[SVector<f64, N>],
-        a: &P::Action,
-        _: Option<&P::Observation>,
-        ys: &mut [SVector<f64, N>],
-        rs: &mut [f64],
-    ) {
-        for ((x, y), r) in xs.iter().zip(ys).zip(rs) {
-            (*y, *r) = (self.0.fx(c, x, a), 0.0);
-        }
-    }
-    fn x_mean(&self, points: &[SVector<f64, N>], w: &[f64]) -> SVector<f64, N> {
-        self.0.x_mean(points, w)
-    }
-    fn residual_x(&self, x: &SVector<f64, N>, x_hat: &SVector<f64, N>) -> SVector<f64, N> {
-        self.0.residual_x(x, x_hat)
-    }
-    fn z_count(&self, a: &P::Action, o: &P::Observation) -> usize {
-        self.0.z_count(a, o)
-    }
-    fn z(&self, a: &P::Action, o: &P::Observation, k: usize) -> SVector<f64, M> {
-        self.0.z(a, o, k)
-    }
-    fn hx(
-        &self,
-        c: &P::Context,
-        x: &SVector<f64, N>,
-        a: &P::Action,
-        o: &P::Observation,
-        k: usize,
-    ) -> SVector<f64, M> {
-        self.0.hx(c, x, a, o, k)
-    }
-    fn r(&self, a: &P::Action, o: &P::Observation, k: usize) -> SMatrix<f64, M, M> {
-        self.0.r(a, o, k)
-    }
-    fn residual_z(&self, z: &SVector<f64, M>, z_hat: &SVector<f64, M>) -> SVector<f64, M> {
-        self.0.residual_z(z, z_hat)
-    }
-    fn z_mean(&self, points: &[SVector<f64, M>], w: &[f64]) -> SVector<f64, M> {
-        self.0.z_mean(points, w)
-    }
-    fn finish(&self, c: P::Context, _: &SVector<f64, N>) -> P::Context {
-        c
-    }
-}
-
-impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
-    /// One UKF step (module documentation) through the model view `m`; `o = None` predicts only.
-    fn run<C: Core<N, M>>(
-        &self,
-        m: &C,
-        b: &GaussianBelief<C::Ctx, N>,
-        a: &C::A,
-        o: Option<&C::O>,
-    ) -> Result<Update<GaussianBelief<C::Ctx, N>>> {
+        o: Option<&P::Observation>,
+        reward: Option<&StepReward<'_, P, N, M>>,
+    ) -> Result<Update<GaussianBelief<P::Context, N>>> {
+        let m = &self.model;
         let wm = self.mean_weights();
         let wc = self.covariance_weights();
         let k_points = 2 * N + 1;
@@ -665,12 +485,21 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
 
         let mut ys_buf: Points<N, N> = [[SVector::zeros(); N]; 3];
         let ys = &mut ys_buf.as_flattened_mut()[..k_points];
-        let (y0, next0, q, r0) = m.centre(&b.context, &b.mean, a, o);
+        let c = &b.context;
+        let [(y0, next0)] = m.transitions(c, [&b.mean], a);
+        let q = m.q(c, &b.mean, a);
         ys[0] = y0;
-        let mut expected_reward = wm[0] * r0;
+        let mut expected_reward = wm[0] * reward.map_or(0.0, |f| f(&b.mean, &next0));
         let mut rs_buf: Weights<N> = [[0.0; N]; 3];
         let rs = &mut rs_buf.as_flattened_mut()[..k_points];
-        m.points(&b.context, &xs[1..], a, o, &mut ys[1..], &mut rs[1..]);
+        let (mut xs_rest, mut ys_rest, mut rs_rest) = (&xs[1..], &mut ys[1..], &mut rs[1..]);
+        let done = point_batches::<P, N, M, 8>(m, c, xs_rest, a, reward, ys_rest, rs_rest);
+        (xs_rest, ys_rest, rs_rest) =
+            (&xs_rest[done..], &mut ys_rest[done..], &mut rs_rest[done..]);
+        let done = point_batches::<P, N, M, 4>(m, c, xs_rest, a, reward, ys_rest, rs_rest);
+        (xs_rest, ys_rest, rs_rest) =
+            (&xs_rest[done..], &mut ys_rest[done..], &mut rs_rest[done..]);
+        point_batches::<P, N, M, 1>(m, c, xs_rest, a, reward, ys_rest, rs_rest);
         for (&w, &r) in wm[1..].iter().zip(&rs[1..]) {
             expected_reward += w * r;
         }
@@ -737,12 +566,11 @@ impl<P, const N: usize, const M: usize> Ukf<P, N, M> {
         // The posterior must itself be factorisable, so that sampling and the next update work;
         // its factor is kept for them.
         let lower = cholesky_repaired(&mut cov, "posterior covariance", &mut repaired)?.l();
-        let context = m.finish(next0, &mean);
         Ok(Update {
             belief: GaussianBelief {
                 mean,
                 covariance: cov,
-                context,
+                context: next0,
                 factor: Some(StoredFactor { matrix: cov, lower }),
             },
             log_marginal_likelihood: log_likelihood,
@@ -802,13 +630,8 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
     }
 
     /// The model's initial Gaussian (validated: finite, symmetric, positive definite) and context.
-    fn initial_belief<R: Rng + ?Sized>(&self, _rng: &mut R) -> Result<Self::Belief> {
-        let (mean, covariance) = self.model.initial_gaussian();
-        validate_prior(&mean, &covariance)?;
-        let context = self
-            .model
-            .with_state_vector(&self.model.initial_context(), &mean);
-        Ok(GaussianBelief::new(mean, covariance, context))
+    fn initial_belief<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Self::Belief> {
+        self.init(rng)
     }
 
     fn update<R: Rng + ?Sized>(
@@ -818,7 +641,14 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
         o: &ObservationOf<Self>,
         _rng: &mut R,
     ) -> Result<Update<Self::Belief>> {
-        self.run(&PomdpView(&self.model), b, a, Some(o))
+        let m = &self.model;
+        let reward = |x: &SVector<f64, N>, next: &P::State| {
+            m.reward(&m.with_state_vector(&b.context, x), a, next)
+        };
+        let mut up = self.run(b, a, Some(o), Some(&reward))?;
+        // The POMDP context is a full state: its filtered part is the posterior mean.
+        up.belief.context = m.with_state_vector(&up.belief.context, &up.belief.mean);
+        Ok(up)
     }
 
     /// `x ~ N(mean, covariance)` (lower Cholesky factor times standard normals; jitter as in the
@@ -904,7 +734,7 @@ impl<P: KalmanModel<N, M>, const N: usize, const M: usize> Filter for Ukf<P, N, 
         a: &Self::Action,
         _rng: &mut R,
     ) -> Result<Self::Belief> {
-        Ok(self.run(&FilterView(&self.model), b, a, None)?.belief)
+        Ok(self.run(b, a, None, None)?.belief)
     }
 
     /// Predict, then correct with each measurement block of `o` in turn.
@@ -915,7 +745,7 @@ impl<P: KalmanModel<N, M>, const N: usize, const M: usize> Filter for Ukf<P, N, 
         o: &Self::Observation,
         _rng: &mut R,
     ) -> Result<FilterStep<Self::Belief>> {
-        let up = self.run(&FilterView(&self.model), b, a, Some(o))?;
+        let up = self.run(b, a, Some(o), None)?;
         Ok(FilterStep {
             belief: up.belief,
             log_marginal_likelihood: up.log_marginal_likelihood,

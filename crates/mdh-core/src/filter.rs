@@ -190,6 +190,21 @@ pub trait KalmanModel<const N: usize, const M: usize> {
         a: &Self::Action,
     ) -> Self::Context;
 
+    /// The noise-free step of `B` points from context `c`: `f(x_i, a)` and the context after
+    /// each, as [`fx`](Self::fx) and [`next_context`](Self::next_context) give them (the
+    /// default). A UKF propagates its sigma points through this method (the mean alone, then the
+    /// others 8 at a time, then 4, then one), so a model may override it to integrate a batch in
+    /// lock-step or to share work between `f` and the next context; the results must be those of
+    /// the single calls.
+    fn transitions<const B: usize>(
+        &self,
+        c: &Self::Context,
+        xs: [&SVector<f64, N>; B],
+        a: &Self::Action,
+    ) -> [(SVector<f64, N>, Self::Context); B] {
+        xs.map(|x| (self.fx(c, x, a), self.next_context(c, x, a)))
+    }
+
     /// The process noise covariance `Q` of a step from context `c` and mean `x` with action `a`.
     fn q(&self, c: &Self::Context, x: &SVector<f64, N>, a: &Self::Action) -> SMatrix<f64, N, N>;
 
@@ -224,19 +239,25 @@ pub trait KalmanModel<const N: usize, const M: usize> {
 
     /// Weighted mean of measurement sigma points (override for angles).
     fn z_mean(&self, points: &[SVector<f64, M>], weights: &[f64]) -> SVector<f64, M> {
-        points
-            .iter()
-            .zip(weights)
-            .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
+        weighted_mean(points, weights)
     }
 
     /// Weighted mean of state sigma points (override for angle states).
     fn x_mean(&self, points: &[SVector<f64, N>], weights: &[f64]) -> SVector<f64, N> {
-        points
-            .iter()
-            .zip(weights)
-            .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
+        weighted_mean(points, weights)
     }
+}
+
+/// `sum_i w_i p_i`: the default mean of sigma points (of [`KalmanModel`] and
+/// [`GaussianModel`]), summed in point order.
+pub(crate) fn weighted_mean<const D: usize>(
+    points: &[SVector<f64, D>],
+    weights: &[f64],
+) -> SVector<f64, D> {
+    points
+        .iter()
+        .zip(weights)
+        .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
 }
 
 impl<P: GaussianModel<N, M>, const N: usize, const M: usize> KalmanModel<N, M> for P {
@@ -261,6 +282,19 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> KalmanModel<N, M> f
         a: &Self::Action,
     ) -> Self::Context {
         self.mean_transition(&self.with_state_vector(c, x), a)
+    }
+
+    /// Through [`GaussianModel::mean_transitions`]: each next state is `f(x_i)`'s state and the
+    /// next context at once.
+    fn transitions<const B: usize>(
+        &self,
+        c: &Self::Context,
+        xs: [&SVector<f64, N>; B],
+        a: &Self::Action,
+    ) -> [(SVector<f64, N>, Self::Context); B] {
+        let s = xs.map(|x| self.with_state_vector(c, x));
+        self.mean_transitions(s.each_ref(), a)
+            .map(|next| (self.state_vector(&next), next))
     }
 
     fn q(&self, c: &Self::Context, x: &SVector<f64, N>, a: &Self::Action) -> SMatrix<f64, N, N> {

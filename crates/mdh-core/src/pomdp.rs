@@ -297,18 +297,12 @@ pub trait GaussianModel<const N: usize, const M: usize>: Pomdp {
 
     /// Weighted mean of measurement sigma points (override for angles, e.g. a circular mean).
     fn measurement_mean(&self, points: &[SVector<f64, M>], weights: &[f64]) -> SVector<f64, M> {
-        points
-            .iter()
-            .zip(weights)
-            .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
+        crate::filter::weighted_mean(points, weights)
     }
 
     /// Weighted mean of state sigma points (override for angle states).
     fn state_mean(&self, points: &[SVector<f64, N>], weights: &[f64]) -> SVector<f64, N> {
-        points
-            .iter()
-            .zip(weights)
-            .fold(SVector::zeros(), |acc, (p, &w)| acc + p * w)
+        crate::filter::weighted_mean(points, weights)
     }
 }
 
