@@ -24,7 +24,7 @@ use mdh_core::{
 use mdh_experiment::MeanSem;
 use mdh_planner::{
     ActionGenerator, BeliefView, Dpw, DpwConfig, FoRollout, MaxUcb, NodeInfo, ParticleSet, Pomcpow,
-    PomcpowActionGenerator, PomcpowConfig,
+    PomcpowConfig,
 };
 use mdh_sim::{EpisodeEnd, EpisodeSetup, Observer, SimError, Step, Unit};
 use nalgebra::Vector2;
@@ -194,11 +194,13 @@ fn mean_positions<'a>(
 #[derive(Debug, Clone, Copy, Default)]
 struct RootToNextMlFirst;
 
-impl PomcpowActionGenerator<VdpTag2> for RootToNextMlFirst {
+impl ActionGenerator<VdpTag2, BeliefView<'_, TagState>> for RootToNextMlFirst {
+    type Action = TagAction;
+
     fn next_action<R: Rng + ?Sized>(
         &mut self,
         pomdp: &VdpTag2,
-        belief: BeliefView<'_, TagState>,
+        belief: &BeliefView<'_, TagState>,
         node: NodeInfo,
         rng: &mut R,
     ) -> TagAction {
@@ -226,7 +228,9 @@ impl PomcpowActionGenerator<VdpTag2> for RootToNextMlFirst {
 
 type PftMdp = MdhBmdp<NodeFilter>;
 
-impl ActionGenerator<PftMdp> for RootToNextMlFirst {
+impl ActionGenerator<PftMdp, JointBelief<ParticleBelief<TagState>>> for RootToNextMlFirst {
+    type Action = TagAction;
+
     fn next_action<R: Rng + ?Sized>(
         &mut self,
         mdp: &PftMdp,

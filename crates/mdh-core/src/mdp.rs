@@ -110,14 +110,19 @@ pub trait Planner {
     ) -> Result<(Self::Action, PlanInfo<Self::Action>)>;
 }
 
-/// A leaf value estimate for tree search (MCTS.jl's `estimate_value`): the value of `s` with
-/// `depth` steps left to plan.
-pub trait ValueEstimate<M: Mdp + ?Sized> {
+/// A leaf value estimate for tree search (MCTS.jl's and POMCPOW.jl's `estimate_value`): the
+/// value of `s` with `depth` steps left to plan in the model `M` the search plans in.
+///
+/// `S` is what a search holds at its leaves: DPW an [`Mdp`]'s state (a belief, in a belief MDP:
+/// `ValueEstimate<M, M::State>`), POMCPOW and MdhPomcpow a [`Pomdp`](crate::Pomdp)'s state
+/// (`ValueEstimate<P, P::State>`). One trait serves both, so one estimate (a constant, a
+/// rollout) is written once for every planner that can use it.
+pub trait ValueEstimate<M: ?Sized, S: ?Sized> {
     /// Estimates the discounted value of `s` over the remaining `depth` steps.
     fn estimate<R: Rng + ?Sized>(
         &mut self,
-        mdp: &M,
-        s: &M::State,
+        model: &M,
+        s: &S,
         depth: usize,
         rng: &mut R,
     ) -> Result<f64>;
@@ -127,14 +132,8 @@ pub trait ValueEstimate<M: Mdp + ?Sized> {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ConstantValue(pub f64);
 
-impl<M: Mdp + ?Sized> ValueEstimate<M> for ConstantValue {
-    fn estimate<R: Rng + ?Sized>(
-        &mut self,
-        _: &M,
-        _: &M::State,
-        _: usize,
-        _: &mut R,
-    ) -> Result<f64> {
+impl<M: ?Sized, S: ?Sized> ValueEstimate<M, S> for ConstantValue {
+    fn estimate<R: Rng + ?Sized>(&mut self, _: &M, _: &S, _: usize, _: &mut R) -> Result<f64> {
         Ok(self.0)
     }
 }
@@ -143,7 +142,7 @@ impl<M: Mdp + ?Sized> ValueEstimate<M> for ConstantValue {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RandomMdpRollout;
 
-impl<M: Mdp + ?Sized> ValueEstimate<M> for RandomMdpRollout {
+impl<M: Mdp + ?Sized> ValueEstimate<M, M::State> for RandomMdpRollout {
     fn estimate<R: Rng + ?Sized>(
         &mut self,
         mdp: &M,

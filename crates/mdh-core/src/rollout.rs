@@ -82,7 +82,7 @@ pub fn rollout<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>, R: Rng + ?Sized>(
 #[derive(Debug, Clone, PartialEq)]
 pub struct StateRollout<Pol>(pub Pol);
 
-impl<U, Pol> ValueEstimate<MdhBmdp<U>> for StateRollout<Pol>
+impl<U, Pol> ValueEstimate<MdhBmdp<U>, JointBelief<U::Belief>> for StateRollout<Pol>
 where
     U: Updater,
     Pol: RolloutPolicy<U::Model>,
@@ -105,7 +105,7 @@ where
 }
 
 /// The same estimate for planners that borrow the MDH-BMDP.
-impl<U, Pol> ValueEstimate<&MdhBmdp<U>> for StateRollout<Pol>
+impl<U, Pol> ValueEstimate<&MdhBmdp<U>, JointBelief<U::Belief>> for StateRollout<Pol>
 where
     U: Updater,
     Pol: RolloutPolicy<U::Model>,
@@ -117,6 +117,6 @@ where
         depth: usize,
         rng: &mut R,
     ) -> Result<f64> {
-        <Self as ValueEstimate<MdhBmdp<U>>>::estimate(self, *mdp, b, depth, rng)
+        <Self as ValueEstimate<MdhBmdp<U>, _>>::estimate(self, *mdp, b, depth, rng)
     }
 }

@@ -9,11 +9,11 @@ use crate::record::{ActionCounts, EpisodeOutput, RootStat, RunRecord, StepRecord
 use crate::schema::{PlannerConfig, PomcpowOptions, RolloutConfig};
 use crate::spec::{Spec, check_record};
 use mdh_core::{
-    ActionOf, Actions, ConstantValue, FixedPolicy, HypothesisReward, JointBelief, MdhBmdp, Mdp,
+    ActionOf, Actions, ConstantValue, FixedPolicy, HypothesisReward, JointBelief, MdhBmdp,
     ObservationModel, PlanInfo, Planner, Pomdp, RandomPolicy, RolloutPolicy, StateRollout, Updater,
     ValueEstimate,
 };
-use mdh_planner::{Dpw, FixedPlanner, FoRollout, MdhPomcpow, RandomPlanner, StateEstimate};
+use mdh_planner::{Dpw, FixedPlanner, FoRollout, MdhPomcpow, RandomPlanner};
 use mdh_sim::{
     DecisionMetrics, EpisodeEnd, EpisodeSetup, Observer, SimError, Step, Unit, simulate, unit_seed,
 };
@@ -220,32 +220,17 @@ impl<R> Leaf<R> {
     }
 }
 
-impl<M: Mdp + ?Sized, R: ValueEstimate<M>> ValueEstimate<M> for Leaf<R> {
+impl<M: ?Sized, S: ?Sized, R: ValueEstimate<M, S>> ValueEstimate<M, S> for Leaf<R> {
     fn estimate<G: mdh_core::rand::Rng + ?Sized>(
         &mut self,
-        mdp: &M,
-        s: &M::State,
+        model: &M,
+        s: &S,
         depth: usize,
         rng: &mut G,
     ) -> mdh_core::Result<f64> {
         match self {
-            Self::Rollout(r) => r.estimate(mdp, s, depth, rng),
-            Self::Constant(c) => ValueEstimate::<M>::estimate(c, mdp, s, depth, rng),
-        }
-    }
-}
-
-impl<P: Pomdp + ?Sized, R: StateEstimate<P>> StateEstimate<P> for Leaf<R> {
-    fn estimate<G: mdh_core::rand::Rng + ?Sized>(
-        &mut self,
-        pomdp: &P,
-        s: &P::State,
-        depth: usize,
-        rng: &mut G,
-    ) -> mdh_core::Result<f64> {
-        match self {
-            Self::Rollout(r) => r.estimate(pomdp, s, depth, rng),
-            Self::Constant(c) => StateEstimate::<P>::estimate(c, pomdp, s, depth, rng),
+            Self::Rollout(r) => r.estimate(model, s, depth, rng),
+            Self::Constant(c) => ValueEstimate::<M, S>::estimate(c, model, s, depth, rng),
         }
     }
 }

@@ -137,23 +137,36 @@ pub struct NodeInfo {
     pub depth: usize,
 }
 
-/// Proposes actions under action progressive widening (MCTS.jl's `next_action`).
-pub trait ActionGenerator<M: Mdp + ?Sized> {
-    /// A new action to try at state `s`.
+/// Proposes actions under action progressive widening (MCTS.jl's and POMCPOW.jl's
+/// `next_action`): a new action to try at a node, from the model `M` the search plans in and
+/// what the node offers, `at: &S`.
+///
+/// Each planner names its `(M, S)`: [`Dpw`] an [`Mdp`] and the node's state (a belief, in a belief
+/// MDP), [`crate::Pomcpow`] a POMDP and the node's [`crate::BeliefView`], [`crate::MdhPomcpow`] a
+/// hypothesis' POMDP and one particle of the node. One generator type may serve several planners
+/// by implementing the trait for each of their `(M, S)`. The defaults are [`SampleAction`],
+/// [`crate::SampleStateAction`] and [`crate::SampleParticleAction`].
+pub trait ActionGenerator<M: ?Sized, S: ?Sized> {
+    /// The action proposed (the model's action type).
+    type Action;
+
+    /// A new action to try at the node described by `at` and `node`.
     fn next_action<R: Rng + ?Sized>(
         &mut self,
-        mdp: &M,
-        s: &M::State,
+        model: &M,
+        at: &S,
         node: NodeInfo,
         rng: &mut R,
-    ) -> M::Action;
+    ) -> Self::Action;
 }
 
-/// The default generator: [`Mdp::sample_action`].
+/// DPW's default generator: [`Mdp::sample_action`] at the node's state.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SampleAction;
 
-impl<M: Mdp + ?Sized> ActionGenerator<M> for SampleAction {
+impl<M: Mdp + ?Sized> ActionGenerator<M, M::State> for SampleAction {
+    type Action = M::Action;
+
     fn next_action<R: Rng + ?Sized>(
         &mut self,
         mdp: &M,
@@ -276,7 +289,7 @@ pub struct Dpw<M: Mdp, V, G = SampleAction> {
     depth_reached: usize,
 }
 
-impl<M: Mdp, V: ValueEstimate<M>> Dpw<M, V, SampleAction> {
+impl<M: Mdp, V: ValueEstimate<M, M::State>> Dpw<M, V, SampleAction> {
     /// Builds the planner after validating `config`. Fails when the action space is continuous
     /// but `enable_action_pw` is false.
     pub fn new(mdp: M, config: DpwConfig, estimate: V) -> Result<Self> {
@@ -297,9 +310,14 @@ impl<M: Mdp, V: ValueEstimate<M>> Dpw<M, V, SampleAction> {
     }
 }
 
-impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
+impl<M: Mdp, V: ValueEstimate<M, M::State>, G: ActionGenerator<M, M::State, Action = M::Action>>
+    Dpw<M, V, G>
+{
     /// Replaces the action generator used under action progressive widening.
-    pub fn with_action_generator<G2: ActionGenerator<M>>(self, generator: G2) -> Dpw<M, V, G2> {
+    pub fn with_action_generator<G2: ActionGenerator<M, M::State, Action = M::Action>>(
+        self,
+        generator: G2,
+    ) -> Dpw<M, V, G2> {
         Dpw {
             mdp: self.mdp,
             config: self.config,
@@ -559,7 +577,9 @@ impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Dpw<M, V, G> {
     }
 }
 
-impl<M: Mdp, V: ValueEstimate<M>, G: ActionGenerator<M>> Planner for Dpw<M, V, G> {
+impl<M: Mdp, V: ValueEstimate<M, M::State>, G: ActionGenerator<M, M::State, Action = M::Action>>
+    Planner for Dpw<M, V, G>
+{
     type Belief = M::State;
     type Action = M::Action;
 

@@ -16,8 +16,10 @@
 //!   POMDP (particles are `(hypothesis, state)`), with the hypothesis reward computed from each
 //!   node's own particles and kept up to date incrementally (see its module documentation);
 //!   planning from any [`mdh_core::HypothesisBelief`].
-//! * [`ActionGenerator`] / [`PomcpowActionGenerator`] / [`MdhActionGenerator`]: how new actions
-//!   are proposed under action progressive widening (default: the model's `sample_action`).
+//! * [`ActionGenerator`]: how new actions are proposed under action progressive widening, one
+//!   trait for every planner (defaults [`SampleAction`], [`SampleStateAction`],
+//!   [`SampleParticleAction`]: the model's `sample_action`); leaf values are
+//!   [`mdh_core::ValueEstimate`]s, likewise one trait for every planner.
 
 mod baseline;
 mod budget;
@@ -29,13 +31,11 @@ mod tree;
 pub use baseline::{FixedPlanner, RandomPlanner};
 pub use dpw::{ActionGenerator, Dpw, DpwConfig, NodeInfo, SampleAction};
 pub use mdh_pomcpow::{
-    ActionNodeInfo, IN_PLAY, MdhActionGenerator, MdhPomcpow, MdhPomcpowBmdpPlanner,
-    MdhPomcpowConfig, MdhPomcpowPlanner, ObservationNodeInfo, SampleParticleAction,
-    in_play_threshold,
+    ActionNodeInfo, IN_PLAY, MdhPomcpow, MdhPomcpowBmdpPlanner, MdhPomcpowConfig,
+    MdhPomcpowPlanner, ObservationNodeInfo, SampleParticleAction, in_play_threshold,
 };
 pub use pomcpow::{
-    BeliefView, FoRollout, MaxUcb, ParticleSet, Pomcpow, PomcpowActionGenerator, PomcpowConfig,
-    SampleStateAction, StateEstimate,
+    BeliefView, FoRollout, MaxUcb, ParticleSet, Pomcpow, PomcpowConfig, SampleStateAction,
 };
 
 /// `Option<Duration>` as optional seconds (`null` or a number) in configs.

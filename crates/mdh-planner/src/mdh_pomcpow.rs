@@ -59,10 +59,10 @@
 
 use crate::budget::{Budget, run_queries};
 use crate::tree::{Arena, best_by_q, check_action_space, check_reward, check_value, widens};
-use crate::{NONE, NodeInfo, PomcpowConfig, StateEstimate, check_finite_min};
+use crate::{ActionGenerator, NONE, NodeInfo, PomcpowConfig, check_finite_min};
 use mdh_core::{
     BeliefWithUpdaters, Decision, Error, HypothesisBelief, HypothesisReward, JointBelief, MdhBmdp,
-    ObservationModel, PlanInfo, Planner, Pomdp, Result, Updater,
+    ObservationModel, PlanInfo, Planner, Pomdp, Result, Updater, ValueEstimate,
 };
 use rand::{Rng, RngExt};
 use std::marker::PhantomData;
@@ -218,23 +218,14 @@ impl MdhPomcpowConfig {
     }
 }
 
-/// Proposes actions under action progressive widening from a particle of the node.
-pub trait MdhActionGenerator<P: Pomdp> {
-    /// A new action for a node, given one of its particles `s` and its hypothesis' model `pomdp`.
-    fn next_action<R: Rng + ?Sized>(
-        &mut self,
-        pomdp: &P,
-        s: &P::State,
-        node: NodeInfo,
-        rng: &mut R,
-    ) -> P::Action;
-}
-
-/// The default generator: [`Pomdp::sample_action`] at a particle drawn from the node.
+/// MdhPomcpow's default [`ActionGenerator`]: [`Pomdp::sample_action`] at a particle drawn from
+/// the node (the generator is given the particle and its hypothesis' model).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SampleParticleAction;
 
-impl<P: Pomdp> MdhActionGenerator<P> for SampleParticleAction {
+impl<P: Pomdp> ActionGenerator<P, P::State> for SampleParticleAction {
+    type Action = P::Action;
+
     fn next_action<R: Rng + ?Sized>(
         &mut self,
         pomdp: &P,
@@ -391,7 +382,7 @@ pub struct MdhPomcpow<P: ObservationModel, V, G = SampleParticleAction> {
     probs: Vec<f64>,
 }
 
-impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAction> {
+impl<P: ObservationModel, V: ValueEstimate<P, P::State>> MdhPomcpow<P, V, SampleParticleAction> {
     /// Builds the planner over hypothesis models `models` (hypothesis `i` at index `i`, one
     /// discount factor) with the hypothesis reward `reward` (kind, weight `w` and decision rule:
     /// [`HypothesisReward::new`]) and the leaf estimate `estimate`, after validating `config`.
@@ -485,9 +476,14 @@ impl<P: ObservationModel, V: StateEstimate<P>> MdhPomcpow<P, V, SampleParticleAc
     }
 }
 
-impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomcpow<P, V, G> {
+impl<
+    P: ObservationModel,
+    V: ValueEstimate<P, P::State>,
+    G: ActionGenerator<P, P::State, Action = P::Action>,
+> MdhPomcpow<P, V, G>
+{
     /// Replaces the action generator.
-    pub fn with_action_generator<G2: MdhActionGenerator<P>>(
+    pub fn with_action_generator<G2: ActionGenerator<P, P::State, Action = P::Action>>(
         self,
         generator: G2,
     ) -> MdhPomcpow<P, V, G2> {
@@ -712,7 +708,12 @@ impl<P: ObservationModel, V, G> MdhPomcpow<P, V, G> {
     }
 }
 
-impl<P: ObservationModel, V: StateEstimate<P>, G: MdhActionGenerator<P>> MdhPomcpow<P, V, G> {
+impl<
+    P: ObservationModel,
+    V: ValueEstimate<P, P::State>,
+    G: ActionGenerator<P, P::State, Action = P::Action>,
+> MdhPomcpow<P, V, G>
+{
     /// Plans from the real joint belief `b` (one entry of `ln b_H` per model) and returns the
     /// action with the highest `Q` among visited root actions, with the search statistics.
     pub fn plan<B: HypothesisBelief<P> + ?Sized, R: Rng + ?Sized>(
@@ -1428,8 +1429,8 @@ impl<B, P, V, G> Planner for MdhPomcpowPlanner<B, P, V, G>
 where
     B: HypothesisBelief<P>,
     P: ObservationModel,
-    V: StateEstimate<P>,
-    G: MdhActionGenerator<P>,
+    V: ValueEstimate<P, P::State>,
+    G: ActionGenerator<P, P::State, Action = P::Action>,
 {
     type Belief = B;
     type Action = P::Action;
@@ -1470,8 +1471,8 @@ impl<U, V, G> Planner for MdhPomcpowBmdpPlanner<'_, U, V, G>
 where
     U: Updater,
     U::Model: ObservationModel,
-    V: StateEstimate<U::Model>,
-    G: MdhActionGenerator<U::Model>,
+    V: ValueEstimate<U::Model, <U::Model as Pomdp>::State>,
+    G: ActionGenerator<U::Model, <U::Model as Pomdp>::State, Action = <U::Model as Pomdp>::Action>,
 {
     type Belief = JointBelief<U::Belief>;
     type Action = <U::Model as Pomdp>::Action;

@@ -9,9 +9,9 @@ use crate::tree::{
     Arena, best_by_q, check_action_space, check_budget, check_reward, check_value, check_widening,
     widens,
 };
-use crate::{NodeInfo, check_finite_min};
+use crate::{ActionGenerator, NodeInfo, check_finite_min};
 use mdh_core::{
-    ConstantValue, Error, ObservationModel, PlanInfo, Planner, Pomdp, Result, RolloutPolicy,
+    Error, ObservationModel, PlanInfo, Planner, Pomdp, Result, RolloutPolicy, ValueEstimate,
     rollout,
 };
 use rand::{Rng, RngExt};
@@ -289,27 +289,18 @@ fn sample_index<S, R: Rng + ?Sized>(samples: &[Sample<S>], rng: &mut R) -> usize
     }
 }
 
-/// Proposes actions under POMCPOW's action progressive widening (POMCPOW.jl's `next_action`).
-pub trait PomcpowActionGenerator<P: Pomdp + ?Sized> {
-    /// A new action to try at a node whose belief is `belief`.
-    fn next_action<R: Rng + ?Sized>(
-        &mut self,
-        pomdp: &P,
-        belief: BeliefView<'_, P::State>,
-        node: NodeInfo,
-        rng: &mut R,
-    ) -> P::Action;
-}
-
-/// The default generator: [`Pomdp::sample_action`] at a state drawn from the node's belief.
+/// POMCPOW's default [`ActionGenerator`]: [`Pomdp::sample_action`] at a state drawn from the
+/// node's belief.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SampleStateAction;
 
-impl<P: Pomdp + ?Sized> PomcpowActionGenerator<P> for SampleStateAction {
+impl<P: Pomdp + ?Sized> ActionGenerator<P, BeliefView<'_, P::State>> for SampleStateAction {
+    type Action = P::Action;
+
     fn next_action<R: Rng + ?Sized>(
         &mut self,
         pomdp: &P,
-        belief: BeliefView<'_, P::State>,
+        belief: &BeliefView<'_, P::State>,
         _: NodeInfo,
         rng: &mut R,
     ) -> P::Action {
@@ -318,23 +309,11 @@ impl<P: Pomdp + ?Sized> PomcpowActionGenerator<P> for SampleStateAction {
     }
 }
 
-/// A leaf value estimate from a state of a POMDP (POMCPOW.jl's `estimate_value`).
-pub trait StateEstimate<P: Pomdp + ?Sized> {
-    /// The discounted value of `s` over the remaining `depth` steps.
-    fn estimate<R: Rng + ?Sized>(
-        &mut self,
-        pomdp: &P,
-        s: &P::State,
-        depth: usize,
-        rng: &mut R,
-    ) -> Result<f64>;
-}
-
 /// Rollout of a fully observable policy on the state (POMCPOW.jl's `FORollout`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct FoRollout<Pol>(pub Pol);
 
-impl<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>> StateEstimate<P> for FoRollout<Pol> {
+impl<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>> ValueEstimate<P, P::State> for FoRollout<Pol> {
     fn estimate<R: Rng + ?Sized>(
         &mut self,
         pomdp: &P,
@@ -343,18 +322,6 @@ impl<P: Pomdp + ?Sized, Pol: RolloutPolicy<P>> StateEstimate<P> for FoRollout<Po
         rng: &mut R,
     ) -> Result<f64> {
         Ok(rollout(pomdp, &mut self.0, s, depth, rng))
-    }
-}
-
-impl<P: Pomdp + ?Sized> StateEstimate<P> for ConstantValue {
-    fn estimate<R: Rng + ?Sized>(
-        &mut self,
-        _: &P,
-        _: &P::State,
-        _: usize,
-        _: &mut R,
-    ) -> Result<f64> {
-        Ok(self.0)
     }
 }
 
@@ -446,7 +413,7 @@ pub struct Pomcpow<P: ObservationModel, V, G = SampleStateAction> {
     depth_reached: usize,
 }
 
-impl<P: ObservationModel, V: StateEstimate<P>> Pomcpow<P, V, SampleStateAction> {
+impl<P: ObservationModel, V: ValueEstimate<P, P::State>> Pomcpow<P, V, SampleStateAction> {
     /// Builds the planner after validating `config`. Fails when the action space is continuous
     /// but `enable_action_pw` is false.
     pub fn new(pomdp: P, config: PomcpowConfig, estimate: V) -> Result<Self> {
@@ -467,9 +434,16 @@ impl<P: ObservationModel, V: StateEstimate<P>> Pomcpow<P, V, SampleStateAction> 
     }
 }
 
-impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pomcpow<P, V, G> {
+impl<
+    P: ObservationModel,
+    V: ValueEstimate<P, P::State>,
+    G: for<'b> ActionGenerator<P, BeliefView<'b, P::State>, Action = P::Action>,
+> Pomcpow<P, V, G>
+{
     /// Replaces the action generator.
-    pub fn with_action_generator<G2: PomcpowActionGenerator<P>>(
+    pub fn with_action_generator<
+        G2: for<'b> ActionGenerator<P, BeliefView<'b, P::State>, Action = P::Action>,
+    >(
         self,
         generator: G2,
     ) -> Pomcpow<P, V, G2> {
@@ -612,7 +586,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
                 };
                 let a = self
                     .generator
-                    .next_action(&self.pomdp, BeliefView { view }, info, rng);
+                    .next_action(&self.pomdp, &BeliefView { view }, info, rng);
                 self.push_action(h, a);
             }
         } else if self.tree.s_n_actions[hi] == 0 {
@@ -720,8 +694,11 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pom
     }
 }
 
-impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Planner
-    for Pomcpow<P, V, G>
+impl<
+    P: ObservationModel,
+    V: ValueEstimate<P, P::State>,
+    G: for<'b> ActionGenerator<P, BeliefView<'b, P::State>, Action = P::Action>,
+> Planner for Pomcpow<P, V, G>
 {
     type Belief = ParticleSet<P::State>;
     type Action = P::Action;
@@ -763,7 +740,7 @@ impl<P: ObservationModel, V: StateEstimate<P>, G: PomcpowActionGenerator<P>> Pla
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mdh_core::{Actions, RandomPolicy, Transition, rng_from_seed};
+    use mdh_core::{Actions, ConstantValue, RandomPolicy, Transition, rng_from_seed};
 
     /// A two-state "tiger-like" problem with a continuous observation: the hidden side is 0 or 1;
     /// `Listen` (cost 1) observes N(side, 0.5); `Open(i)` pays +10 if i is the side, else -20, and
