@@ -196,7 +196,7 @@ impl<M: Pomdp> Beliefs<M> {
     {
         self.exact = Some(Arc::new(move |models, job| {
             let updaters = models.into_iter().map(&make).collect();
-            let bmdp = MdhBmdp::new(updaters, job.spec.prior.clone(), job.reward())?;
+            let bmdp = MdhBmdp::new(updaters, job.spec.prior.clone(), job.reward()?)?;
             run_bmdp(&bmdp, job, None)
         }));
         self
@@ -221,7 +221,7 @@ where
 {
     Arc::new(move |o: ParticleFilterOptions| -> EpisodeFn<M> {
         Arc::new(move |models, job| {
-            let bmdp = build(models, o.filter, job.spec.prior.clone(), job.reward())?
+            let bmdp = build(models, o.filter, job.spec.prior.clone(), job.reward()?)?
                 .with_common_random_numbers(o.common_random_numbers);
             match o.tree_particles {
                 Some(n) => run_bmdp(&bmdp, job, Some(&|b| bmdp.reduced_belief(b, n))),
@@ -282,7 +282,7 @@ impl<M: Pomdp + Clone + Send + Sync + 'static> Beliefs<M> {
         self.ukf_has_likelihood = has_likelihood;
         self.ukf = Some(Arc::new(move |cfg: UkfConfig| -> EpisodeFn<M> {
             Arc::new(move |models, job| {
-                let bmdp = gm_ukf::<M, N, K>(models, cfg, job.spec.prior.clone(), job.reward())?;
+                let bmdp = gm_ukf::<M, N, K>(models, cfg, job.spec.prior.clone(), job.reward()?)?;
                 run(&bmdp, job, None)
             })
         }));

@@ -37,9 +37,9 @@ pub(crate) struct Job<'a, M: Pomdp> {
 }
 
 impl<M: Pomdp> Job<'_, M> {
-    /// The sweep point's hypothesis reward.
-    pub fn reward(&self) -> HypothesisReward {
-        self.spec.points[self.point].hypothesis_reward
+    /// The sweep point's hypothesis reward (under the spec's decision rule).
+    pub fn reward(&self) -> mdh_core::Result<HypothesisReward> {
+        self.spec.points[self.point].hypothesis_reward(self.spec.rule)
     }
 }
 

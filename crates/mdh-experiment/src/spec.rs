@@ -1,5 +1,5 @@
 //! One resolve: a parsed [`Config`] checked against the problems of a [`Registry`] into a
-//! [`Spec`], the typed experiment the run path reads (sweep points with their hypothesis rewards,
+//! [`Spec`], the typed experiment the run path reads (sweep points, each a reward kind and weight,
 //! prior, decision rule, step limit, the belief's and the planner's options, the problem bound to
 //! its parameters and belief). Every check runs here, before any episode starts, and every
 //! failure is a [`ConfigError`] naming the field.
@@ -25,14 +25,19 @@ pub struct SweepPoint {
     pub reward: HypothesisRewardKind,
     /// The weight `w` (0 for `none`).
     pub weight: f64,
-    /// The hypothesis reward built from it.
-    pub hypothesis_reward: HypothesisReward,
 }
 
 impl SweepPoint {
     /// A label such as `resolution_time w=50`.
     pub fn label(&self) -> String {
         point_label(self.reward, self.weight)
+    }
+
+    /// The point's hypothesis reward under the decision rule `rule` (the spec's): its kind and
+    /// weight are the point's, never a second copy of them. Fails only on a weight that
+    /// resolve would have refused.
+    pub fn hypothesis_reward(&self, rule: DecisionRule) -> mdh_core::Result<HypothesisReward> {
+        Ok(HypothesisReward::new(self.reward, self.weight, rule)?)
     }
 }
 
@@ -343,14 +348,13 @@ impl Config {
                         ),
                     ));
                 }
-                let hypothesis_reward = HypothesisReward::new(kind, *w, rule)
-                    .map_err(|err| ConfigError::new(at.clone(), w, err.to_string()))?;
                 let p = SweepPoint {
                     index: points.len(),
                     reward: kind,
                     weight: *w,
-                    hypothesis_reward,
                 };
+                p.hypothesis_reward(rule)
+                    .map_err(|err| ConfigError::new(at.clone(), w, err.to_string()))?;
                 // `+ 0.0` makes -0 and 0 one key, as `==` does.
                 if let Some(q) = index.get(&(kind, (*w + 0.0).to_bits())) {
                     return Err(ConfigError::new(
