@@ -8,8 +8,8 @@ use crate::error::{ConfigError, ExperimentError};
 use crate::record::{EpisodeOutput, RunRecord};
 use crate::reference::Reference;
 use crate::schema::{
-    BeliefConfig, BeliefKind, Config, PlannerConfig, ProblemConfig, RolloutConfig, TrueHypothesis,
-    config_hash,
+    BeliefConfig, BeliefKind, Config, PlannerConfig, ProblemConfig, RolloutConfig, SweepEntry,
+    TrueHypothesis, config_hash,
 };
 use mdh_core::{DecisionRule, HypothesisReward, HypothesisRewardKind};
 use mdh_sim::EpisodeSetup;
@@ -234,215 +234,31 @@ impl Registry {
 }
 
 impl Config {
-    /// Checks every value against the problems of `registry` and derives the [`Spec`].
+    /// Checks every value against the problems of `registry` and derives the [`Spec`]: one named
+    /// check per value, in the order below (the first failure is the one reported).
     pub fn validate(mut self, registry: &Registry) -> Result<Spec, ConfigError> {
         let c = &self;
-        if c.name.is_empty()
-            || !c
-                .name
-                .chars()
-                .all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch))
-        {
-            return Err(ConfigError::new(
-                "name",
-                format!("{:?}", c.name),
-                "must be non-empty and use only letters, digits, '-', '_', '.'",
-            ));
-        }
+        check_name(&c.name)?;
         // The kind first (does the problem support it? `resolve` binds it), then the kind's own
         // values.
         let problem = registry.resolve(&c.problem, &c.belief)?;
         let facts = problem.facts();
         let n = facts.hypotheses;
         check_belief_values(&c.belief, problem.as_ref())?;
-
-        let prior = match &c.prior {
-            None => vec![1.0 / n as f64; n],
-            Some(p) => {
-                if p.len() != n {
-                    return Err(ConfigError::new(
-                        "prior",
-                        format!("{p:?}"),
-                        format!("needs one probability per hypothesis ({n})"),
-                    ));
-                }
-                if let Some((i, x)) = p
-                    .iter()
-                    .enumerate()
-                    .find(|(_, x)| !(x.is_finite() && **x >= 0.0))
-                {
-                    return Err(ConfigError::new(
-                        format!("prior[{i}]"),
-                        x,
-                        "must be finite and >= 0",
-                    ));
-                }
-                let sum: f64 = p.iter().sum();
-                if (sum - 1.0).abs() > 1e-9 {
-                    return Err(ConfigError::new(
-                        "prior",
-                        format!("{p:?}"),
-                        format!("must sum to 1 within 1e-9 (sums to {sum})"),
-                    ));
-                }
-                p.clone()
-            }
-        };
-        let true_hypothesis = match &c.true_hypothesis {
-            TrueHypothesis::Index(i) if *i < n => Some(*i),
-            TrueHypothesis::Index(i) => {
-                return Err(ConfigError::new(
-                    "true_hypothesis",
-                    i,
-                    format!("must be a hypothesis index below {n}, or \"prior\""),
-                ));
-            }
-            TrueHypothesis::Prior => None,
-        };
+        let prior = resolve_prior(c.prior.as_deref(), n)?;
+        let true_hypothesis = resolve_true_hypothesis(&c.true_hypothesis, n)?;
         let rule = DecisionRule::new(c.decision.eps, c.decision.tau)
             .map_err(|e| ConfigError::from_core("decision", e.into()))?;
         problem.check_decision(&rule)?;
-
-        if c.sweep.is_empty() {
-            return Err(ConfigError::new("sweep", "[]", "needs at least one entry"));
-        }
-        let mut points: Vec<SweepPoint> = Vec::new();
-        // (kind, weight) -> sweep point index, so that the duplicate test stays linear.
-        let mut index: std::collections::HashMap<(HypothesisRewardKind, u64), usize> =
-            std::collections::HashMap::new();
-        for (i, e) in c.sweep.iter().enumerate() {
-            let kind = e.reward;
-            let weights = if kind == HypothesisRewardKind::None {
-                if e.weights.iter().any(|w| *w != 0.0) {
-                    return Err(ConfigError::new(
-                        format!("sweep[{i}].weights"),
-                        format!("{:?}", e.weights),
-                        "reward \"none\" takes no weights (omit the field)",
-                    ));
-                }
-                vec![0.0]
-            } else {
-                if e.weights.is_empty() {
-                    return Err(ConfigError::new(
-                        format!("sweep[{i}].weights"),
-                        "[]",
-                        "needs at least one weight w",
-                    ));
-                }
-                e.weights.clone()
-            };
-            for (j, w) in weights.iter().enumerate() {
-                // `none` has no weights field: its entry is the place to name.
-                let at = if kind == HypothesisRewardKind::None {
-                    format!("sweep[{i}]")
-                } else {
-                    format!("sweep[{i}].weights[{j}]")
-                };
-                if w.abs() > MAX_WEIGHT {
-                    return Err(ConfigError::new(
-                        at,
-                        w,
-                        format!(
-                            "must be at most {MAX_WEIGHT:e}: larger weights make the tree's \
-                             values overflow"
-                        ),
-                    ));
-                }
-                let p = SweepPoint {
-                    index: points.len(),
-                    reward: kind,
-                    weight: *w,
-                };
-                p.hypothesis_reward(rule)
-                    .map_err(|err| ConfigError::new(at.clone(), w, err.to_string()))?;
-                // `+ 0.0` makes -0 and 0 one key, as `==` does.
-                if let Some(q) = index.get(&(kind, (*w + 0.0).to_bits())) {
-                    return Err(ConfigError::new(
-                        at,
-                        if kind == HypothesisRewardKind::None {
-                            format!("{:?}", kind.name())
-                        } else {
-                            w.to_string()
-                        },
-                        format!(
-                            "duplicate sweep point {} (already sweep point {q})",
-                            p.label()
-                        ),
-                    ));
-                }
-                index.insert((kind, (*w + 0.0).to_bits()), p.index);
-                points.push(p);
-            }
-        }
+        let points = sweep_points(&c.sweep, rule)?;
         check_planner(&c.planner, facts.actions)?;
-        if matches!(c.planner, PlannerConfig::Pomcpow(_)) && !problem.has_likelihood() {
-            return Err(ConfigError::new(
-                "planner.type",
-                "\"pomcpow\"",
-                format!(
-                    "needs the problem's observation likelihood (ObservationModel), which {}'s {} \
-                     belief does not have: use \"dpw\"",
-                    problem.name(),
-                    c.belief.kind()
-                ),
-            ));
-        }
+        check_likelihood(c, problem.as_ref())?;
         check_memory(c, problem.as_ref())?;
-        if c.runs < 1 {
-            return Err(ConfigError::new("runs", c.runs, "must be at least 1"));
-        }
-        if c.runs > MAX_RUNS {
-            return Err(ConfigError::new(
-                "runs",
-                c.runs,
-                format!("must be at most {MAX_RUNS} per sweep point"),
-            ));
-        }
-        let max_steps = match c.max_steps {
-            Some(0) => {
-                return Err(ConfigError::new(
-                    "max_steps",
-                    0,
-                    "must be at least 1 (or omitted)",
-                ));
-            }
-            Some(m) if m > MAX_STEPS => {
-                return Err(ConfigError::new(
-                    "max_steps",
-                    m,
-                    format!("must be at most {MAX_STEPS}"),
-                ));
-            }
-            Some(m) => m,
-            None if facts.horizon > MAX_STEPS => {
-                return Err(ConfigError::new(
-                    "max_steps",
-                    format!("omitted (the problem's horizon, {})", facts.horizon),
-                    format!(
-                        "the step limit must be at most {MAX_STEPS}: set max_steps or a shorter \
-                         horizon"
-                    ),
-                ));
-            }
-            None => facts.horizon,
-        };
-        let units = points.len() as u128 * c.runs as u128;
-        if units > MAX_UNITS as u128 {
-            return Err(ConfigError::new(
-                "runs",
-                c.runs,
-                format!(
-                    "{} sweep points x {} runs = {units} runs, more than the {MAX_UNITS} one \
-                     experiment may hold: split it into several configs",
-                    points.len(),
-                    c.runs
-                ),
-            ));
-        }
+        check_runs(c.runs)?;
+        let max_steps = resolve_max_steps(c.max_steps, facts.horizon)?;
+        check_units(points.len(), c.runs)?;
         check_depth(&c.planner, facts.horizon)?;
-        if c.output.trim().is_empty() {
-            return Err(ConfigError::new("output", "\"\"", "must name a folder"));
-        }
+        check_output(&c.output)?;
         // The problem block as its adapter reads it (defaults filled in): what config.json holds
         // and the hash covers.
         self.problem = problem.canonical();
@@ -462,6 +278,247 @@ impl Config {
             hash,
         })
     }
+}
+
+/// `name`: non-empty, letters, digits, `-`, `_` and `.` only (it names files and folders).
+fn check_name(name: &str) -> Result<(), ConfigError> {
+    if name.is_empty()
+        || !name
+            .chars()
+            .all(|ch| ch.is_ascii_alphanumeric() || "-_.".contains(ch))
+    {
+        return Err(ConfigError::new(
+            "name",
+            format!("{name:?}"),
+            "must be non-empty and use only letters, digits, '-', '_', '.'",
+        ));
+    }
+    Ok(())
+}
+
+/// `prior`: one finite, non-negative probability per hypothesis summing to 1 (uniform when
+/// omitted).
+fn resolve_prior(prior: Option<&[f64]>, n: usize) -> Result<Vec<f64>, ConfigError> {
+    let Some(p) = prior else {
+        return Ok(vec![1.0 / n as f64; n]);
+    };
+    if p.len() != n {
+        return Err(ConfigError::new(
+            "prior",
+            format!("{p:?}"),
+            format!("needs one probability per hypothesis ({n})"),
+        ));
+    }
+    if let Some((i, x)) = p
+        .iter()
+        .enumerate()
+        .find(|(_, x)| !(x.is_finite() && **x >= 0.0))
+    {
+        return Err(ConfigError::new(
+            format!("prior[{i}]"),
+            x,
+            "must be finite and >= 0",
+        ));
+    }
+    let sum: f64 = p.iter().sum();
+    if (sum - 1.0).abs() > 1e-9 {
+        return Err(ConfigError::new(
+            "prior",
+            format!("{p:?}"),
+            format!("must sum to 1 within 1e-9 (sums to {sum})"),
+        ));
+    }
+    Ok(p.to_vec())
+}
+
+/// `true_hypothesis`: an index below `n` (`None`: drawn from the prior per run).
+fn resolve_true_hypothesis(t: &TrueHypothesis, n: usize) -> Result<Option<usize>, ConfigError> {
+    match t {
+        TrueHypothesis::Index(i) if *i < n => Ok(Some(*i)),
+        TrueHypothesis::Index(i) => Err(ConfigError::new(
+            "true_hypothesis",
+            i,
+            format!("must be a hypothesis index below {n}, or \"prior\""),
+        )),
+        TrueHypothesis::Prior => Ok(None),
+    }
+}
+
+/// `sweep`: at least one entry; the points in order (one per weight, one for `none`), each
+/// weight valid for its hypothesis reward under `rule`, no point twice.
+fn sweep_points(sweep: &[SweepEntry], rule: DecisionRule) -> Result<Vec<SweepPoint>, ConfigError> {
+    if sweep.is_empty() {
+        return Err(ConfigError::new("sweep", "[]", "needs at least one entry"));
+    }
+    let mut points: Vec<SweepPoint> = Vec::new();
+    // (kind, weight) -> sweep point index, so that the duplicate test stays linear.
+    let mut index: std::collections::HashMap<(HypothesisRewardKind, u64), usize> =
+        std::collections::HashMap::new();
+    for (i, e) in sweep.iter().enumerate() {
+        let kind = e.reward;
+        for (j, w) in entry_weights(i, e)?.iter().enumerate() {
+            // `none` has no weights field: its entry is the place to name.
+            let at = if kind == HypothesisRewardKind::None {
+                format!("sweep[{i}]")
+            } else {
+                format!("sweep[{i}].weights[{j}]")
+            };
+            let p = sweep_point(&at, points.len(), kind, *w, rule)?;
+            // `+ 0.0` makes -0 and 0 one key, as `==` does.
+            if let Some(q) = index.get(&(kind, (*w + 0.0).to_bits())) {
+                return Err(ConfigError::new(
+                    at,
+                    if kind == HypothesisRewardKind::None {
+                        format!("{:?}", kind.name())
+                    } else {
+                        w.to_string()
+                    },
+                    format!(
+                        "duplicate sweep point {} (already sweep point {q})",
+                        p.label()
+                    ),
+                ));
+            }
+            index.insert((kind, (*w + 0.0).to_bits()), p.index);
+            points.push(p);
+        }
+    }
+    Ok(points)
+}
+
+/// The weights of sweep entry `i`: none for `none` (its one point has weight 0), at least one
+/// otherwise.
+fn entry_weights(i: usize, e: &SweepEntry) -> Result<Vec<f64>, ConfigError> {
+    if e.reward == HypothesisRewardKind::None {
+        if e.weights.iter().any(|w| *w != 0.0) {
+            return Err(ConfigError::new(
+                format!("sweep[{i}].weights"),
+                format!("{:?}", e.weights),
+                "reward \"none\" takes no weights (omit the field)",
+            ));
+        }
+        Ok(vec![0.0])
+    } else {
+        if e.weights.is_empty() {
+            return Err(ConfigError::new(
+                format!("sweep[{i}].weights"),
+                "[]",
+                "needs at least one weight w",
+            ));
+        }
+        Ok(e.weights.clone())
+    }
+}
+
+/// Sweep point `index` of reward `kind` and weight `w` (named `at` in the config): `|w|` at most
+/// [`MAX_WEIGHT`] and a weight its hypothesis reward accepts.
+fn sweep_point(
+    at: &str,
+    index: usize,
+    kind: HypothesisRewardKind,
+    w: f64,
+    rule: DecisionRule,
+) -> Result<SweepPoint, ConfigError> {
+    if w.abs() > MAX_WEIGHT {
+        return Err(ConfigError::new(
+            at,
+            w,
+            format!(
+                "must be at most {MAX_WEIGHT:e}: larger weights make the tree's values overflow"
+            ),
+        ));
+    }
+    let p = SweepPoint {
+        index,
+        reward: kind,
+        weight: w,
+    };
+    p.hypothesis_reward(rule)
+        .map_err(|err| ConfigError::new(at, w, err.to_string()))?;
+    Ok(p)
+}
+
+/// `planner.type`: POMCPOW weights particles by the observation likelihood, so the problem's
+/// belief must offer one.
+fn check_likelihood(c: &Config, problem: &dyn ResolvedProblem) -> Result<(), ConfigError> {
+    if matches!(c.planner, PlannerConfig::Pomcpow(_)) && !problem.has_likelihood() {
+        return Err(ConfigError::new(
+            "planner.type",
+            "\"pomcpow\"",
+            format!(
+                "needs the problem's observation likelihood (ObservationModel), which {}'s {} \
+                 belief does not have: use \"dpw\"",
+                problem.name(),
+                c.belief.kind()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `runs`: between 1 and [`MAX_RUNS`] per sweep point.
+fn check_runs(runs: usize) -> Result<(), ConfigError> {
+    if runs < 1 {
+        return Err(ConfigError::new("runs", runs, "must be at least 1"));
+    }
+    if runs > MAX_RUNS {
+        return Err(ConfigError::new(
+            "runs",
+            runs,
+            format!("must be at most {MAX_RUNS} per sweep point"),
+        ));
+    }
+    Ok(())
+}
+
+/// `max_steps`: between 1 and [`MAX_STEPS`]; when omitted, the problem's horizon, which must then
+/// be within the limit.
+fn resolve_max_steps(max_steps: Option<usize>, horizon: usize) -> Result<usize, ConfigError> {
+    match max_steps {
+        Some(0) => Err(ConfigError::new(
+            "max_steps",
+            0,
+            "must be at least 1 (or omitted)",
+        )),
+        Some(m) if m > MAX_STEPS => Err(ConfigError::new(
+            "max_steps",
+            m,
+            format!("must be at most {MAX_STEPS}"),
+        )),
+        Some(m) => Ok(m),
+        None if horizon > MAX_STEPS => Err(ConfigError::new(
+            "max_steps",
+            format!("omitted (the problem's horizon, {horizon})"),
+            format!(
+                "the step limit must be at most {MAX_STEPS}: set max_steps or a shorter horizon"
+            ),
+        )),
+        None => Ok(horizon),
+    }
+}
+
+/// `runs` again: the experiment's units (points times runs) at most [`MAX_UNITS`].
+fn check_units(points: usize, runs: usize) -> Result<(), ConfigError> {
+    let units = points as u128 * runs as u128;
+    if units > MAX_UNITS as u128 {
+        return Err(ConfigError::new(
+            "runs",
+            runs,
+            format!(
+                "{points} sweep points x {runs} runs = {units} runs, more than the {MAX_UNITS} \
+                 one experiment may hold: split it into several configs"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `output`: names a folder.
+fn check_output(output: &str) -> Result<(), ConfigError> {
+    if output.trim().is_empty() {
+        return Err(ConfigError::new("output", "\"\"", "must name a folder"));
+    }
+    Ok(())
 }
 
 /// The most runs per sweep point a config may ask for.
@@ -783,4 +840,109 @@ pub fn check_record(spec: &Spec, r: &RunRecord) -> Result<(), String> {
         ));
     }
     finite("wall_time_s", r.wall_time_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rule() -> DecisionRule {
+        DecisionRule::new(0.2, 10).unwrap()
+    }
+
+    fn entry(reward: HypothesisRewardKind, weights: &[f64]) -> SweepEntry {
+        SweepEntry {
+            reward,
+            weights: weights.to_vec(),
+        }
+    }
+
+    #[test]
+    fn sweep_points_are_numbered_in_order_and_none_has_weight_zero() {
+        use HypothesisRewardKind as K;
+        let sweep = [
+            entry(K::None, &[]),
+            entry(K::ResolutionTime, &[5.0, 20.0]),
+            entry(K::NegativeEntropy, &[5.0]),
+        ];
+        let points = sweep_points(&sweep, rule()).unwrap();
+        let got: Vec<(usize, K, f64)> = points
+            .iter()
+            .map(|p| (p.index, p.reward, p.weight))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (0, K::None, 0.0),
+                (1, K::ResolutionTime, 5.0),
+                (2, K::ResolutionTime, 20.0),
+                (3, K::NegativeEntropy, 5.0)
+            ]
+        );
+        // The hypothesis reward is derived from the point, with the rule given.
+        let h = points[2].hypothesis_reward(rule()).unwrap();
+        assert_eq!((h.kind(), h.weight()), (K::ResolutionTime, 20.0));
+    }
+
+    #[test]
+    fn each_sweep_check_names_its_place() {
+        use HypothesisRewardKind as K;
+        let field = |sweep: &[SweepEntry]| sweep_points(sweep, rule()).unwrap_err().field;
+        assert_eq!(field(&[]), "sweep");
+        assert_eq!(field(&[entry(K::None, &[1.0])]), "sweep[0].weights");
+        assert_eq!(field(&[entry(K::NegativeEntropy, &[])]), "sweep[0].weights");
+        let negative = [entry(K::None, &[]), entry(K::ResolutionTime, &[1.0, -1.0])];
+        assert_eq!(field(&negative), "sweep[1].weights[1]");
+        let huge = [entry(K::NegativeEntropy, &[2.0 * MAX_WEIGHT])];
+        assert_eq!(field(&huge), "sweep[0].weights[0]");
+        // -0 and 0 are one point.
+        let twice = [entry(K::NegativeEntropy, &[0.0, -0.0])];
+        let e = sweep_points(&twice, rule()).unwrap_err();
+        assert_eq!(e.field, "sweep[0].weights[1]");
+        assert!(e.reason.contains("already sweep point 0"), "{e}");
+    }
+
+    #[test]
+    fn step_limit_runs_and_units_are_bounded() {
+        assert_eq!(resolve_max_steps(None, 30).unwrap(), 30);
+        assert_eq!(resolve_max_steps(Some(7), 30).unwrap(), 7);
+        assert_eq!(
+            resolve_max_steps(Some(0), 30).unwrap_err().field,
+            "max_steps"
+        );
+        assert!(resolve_max_steps(Some(MAX_STEPS + 1), 30).is_err());
+        assert!(resolve_max_steps(None, MAX_STEPS + 1).is_err());
+        assert!(check_runs(0).is_err() && check_runs(MAX_RUNS + 1).is_err());
+        assert!(check_runs(1).is_ok() && check_runs(MAX_RUNS).is_ok());
+        assert!(check_units(1, MAX_UNITS).is_ok());
+        assert_eq!(check_units(2, MAX_UNITS / 2 + 1).unwrap_err().field, "runs");
+    }
+
+    #[test]
+    fn prior_and_true_hypothesis() {
+        assert_eq!(resolve_prior(None, 4).unwrap(), vec![0.25; 4]);
+        assert_eq!(
+            resolve_prior(Some(&[0.5, 0.5]), 3).unwrap_err().field,
+            "prior"
+        );
+        assert_eq!(
+            resolve_prior(Some(&[1.5, -0.5]), 2).unwrap_err().field,
+            "prior[1]"
+        );
+        assert_eq!(
+            resolve_prior(Some(&[0.5, 0.4]), 2).unwrap_err().field,
+            "prior"
+        );
+        assert_eq!(
+            resolve_true_hypothesis(&TrueHypothesis::Index(2), 3).unwrap(),
+            Some(2)
+        );
+        assert!(resolve_true_hypothesis(&TrueHypothesis::Index(3), 3).is_err());
+        assert_eq!(
+            resolve_true_hypothesis(&TrueHypothesis::Prior, 3).unwrap(),
+            None
+        );
+        assert!(check_name("a-b_c.1").is_ok() && check_name("").is_err());
+        assert!(check_name("a/b").is_err() && check_output(" ").is_err());
+    }
 }
