@@ -32,7 +32,7 @@
 //! block of docs/experiments/vdptrack.md and the figures go to
 //! docs/experiments/figures/calibration/; otherwise both go to results/calibration/.
 
-use crate::common::{load_average, rewrite_block, root, threads_value};
+use crate::common::{load_average, rewrite_block, root};
 use mdh_belief::{ParticleFilterConfig, mm_factored_pf, mm_pf};
 use mdh_core::{
     Actions, DecisionRule, FactoredPomdp, HypothesisReward, HypothesisRewardKind, MdhBmdp,
@@ -70,8 +70,8 @@ const SEED: u64 = 2828;
 /// variant's reference.
 const MODEL_PARTICLES: [usize; 2] = [250, 1000];
 
-/// A fixed action policy.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// A fixed action policy (`ooi`, `round-robin` on the command line).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Policy {
     /// Always look at the object of interest (object 3, index 2).
     Ooi,
@@ -935,77 +935,71 @@ fn commit_and_date() -> (String, String) {
     )
 }
 
-/// Parses the comma-separated particle counts given to option `name`.
-fn particle_list(name: &str, v: Option<&String>) -> Result<Vec<usize>, String> {
-    let v = v.ok_or(format!("{name} needs a value, e.g. 250,1000"))?;
-    let list: Vec<usize> = v
-        .split(',')
-        .map(|x| {
-            x.trim()
-                .parse::<usize>()
-                .ok()
-                .filter(|n| (1..=mdh_belief::MAX_PARTICLES).contains(n))
-                .ok_or(format!(
-                    "{name}: {x:?} is not a particle count in 1..={}",
-                    mdh_belief::MAX_PARTICLES
-                ))
-        })
-        .collect::<Result<_, _>>()?;
-    if list.is_empty() {
-        return Err(format!("{name}: the list is empty"));
-    }
-    Ok(list)
+/// A particle count per hypothesis, in `1..=MAX_PARTICLES`.
+fn particle_count(x: &str) -> Result<usize, String> {
+    x.trim()
+        .parse::<usize>()
+        .ok()
+        .filter(|n| (1..=mdh_belief::MAX_PARTICLES).contains(n))
+        .ok_or(format!(
+            "{x:?} is not a particle count in 1..={}",
+            mdh_belief::MAX_PARTICLES
+        ))
 }
 
-/// Entry point of `cargo xtask experiment calibration`.
+/// An episode count of at least 2 (a standard error needs two).
+fn episode_count(x: &str) -> Result<usize, String> {
+    x.parse()
+        .ok()
+        .filter(|n| *n >= 2)
+        .ok_or(format!("{x:?} is not a number >= 2"))
+}
+
+/// The options of `cargo xtask experiment calibration`.
+#[derive(Debug, Clone, clap::Parser)]
+#[command(
+    name = "cargo xtask experiment calibration",
+    about = "Is the MM-PF's hypothesis belief calibrated on VDPTrack? (the real filters, no planner)"
+)]
+struct CalibrationArgs {
+    /// Episodes per policy.
+    #[arg(long, default_value_t = EPISODES, value_parser = episode_count)]
+    episodes: usize,
+    /// Particle counts per hypothesis of the main study, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values_t = PARTICLES, value_parser = particle_count)]
+    particles: Vec<usize>,
+    /// Also measure the model readings the paper's text leaves open.
+    #[arg(long)]
+    models: bool,
+    /// Only the model readings (implies `--models`).
+    #[arg(long)]
+    only_models: bool,
+    /// Only the paper's joint filter (and the reference).
+    #[arg(long)]
+    joint_only: bool,
+    /// The reference filter's particle count (default: the largest of `--particles`).
+    #[arg(long, value_parser = particle_count)]
+    reference: Option<usize>,
+    /// The action policies, comma-separated.
+    #[arg(long, value_delimiter = ',', default_values = ["ooi", "round-robin"])]
+    policies: Vec<Policy>,
+    /// Worker threads (0 = one per core).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// The master seed.
+    #[arg(long, default_value_t = SEED)]
+    seed: u64,
+}
+
+/// Entry point of `cargo xtask experiment calibration`: `args` are the options after the
+/// command's name (echoed in the report).
 pub(crate) fn main(args: &[String]) -> Result<(), String> {
-    let usage = "usage: cargo xtask experiment calibration [--episodes N] \
-                 [--particles 250,1000,4000,16000] [--models] [--only-models] [--joint-only] \
-                 [--reference N] [--policies ooi,round-robin] [--threads N] [--seed S]";
-    let (mut n, mut particles, mut threads, mut seed) = (EPISODES, PARTICLES.to_vec(), 1, SEED);
-    let (mut models, mut main_study) = (false, true);
-    let (mut joint_only, mut reference, mut policies) = (false, None, POLICIES.to_vec());
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--episodes" => {
-                n = it
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .filter(|n| *n >= 2)
-                    .ok_or(format!("--episodes needs a number >= 2; {usage}"))?;
-            }
-            "--particles" => particles = particle_list(a, it.next())?,
-            "--models" => models = true,
-            "--only-models" => (models, main_study) = (true, false),
-            "--joint-only" => joint_only = true,
-            "--reference" => match particle_list(a, it.next())?[..] {
-                [n] => reference = Some(n),
-                _ => return Err(format!("{a} takes one particle count; {usage}")),
-            },
-            "--policies" => {
-                policies = it
-                    .next()
-                    .ok_or(format!("--policies needs a value; {usage}"))?
-                    .split(',')
-                    .map(|p| {
-                        POLICIES
-                            .into_iter()
-                            .find(|q| q.slug() == p.trim())
-                            .ok_or(format!("--policies: {p:?} is not ooi or round-robin"))
-                    })
-                    .collect::<Result<_, _>>()?;
-            }
-            "--threads" => threads = threads_value(it.next())?,
-            "--seed" => {
-                seed = it
-                    .next()
-                    .and_then(|v| v.parse().ok())
-                    .ok_or(format!("--seed needs a number; {usage}"))?;
-            }
-            other => return Err(format!("unknown option {other:?}; {usage}")),
-        }
-    }
+    let name = "cargo xtask experiment calibration".to_string();
+    let o = <CalibrationArgs as clap::Parser>::try_parse_from(std::iter::once(&name).chain(args))
+        .unwrap_or_else(|e| e.exit());
+    let (n, mut particles, threads, seed) = (o.episodes, o.particles, o.threads, o.seed);
+    let (models, main_study) = (o.models || o.only_models, !o.only_models);
+    let (joint_only, reference, policies) = (o.joint_only, o.reference, o.policies);
     particles.sort_unstable();
     particles.dedup();
     let to_docs = n == EPISODES

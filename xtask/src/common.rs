@@ -1,5 +1,5 @@
 //! What the experiment commands share: the workspace root, the machine's load, the rewrite of a
-//! generated block of a doc, the `--threads` value of a hand-parsed option list.
+//! generated block of a doc.
 
 use std::path::{Path, PathBuf};
 
@@ -25,12 +25,6 @@ pub(crate) fn rewrite_block(path: &Path, name: &str, text: &str) -> Result<(), S
     std::fs::write(path, new).map_err(|e| format!("{}: {e}", path.display()))?;
     eprintln!("xtask: wrote {}", path.display());
     Ok(())
-}
-
-/// The value of a `--threads` option.
-pub(crate) fn threads_value(v: Option<&String>) -> Result<usize, String> {
-    v.and_then(|n| n.parse().ok())
-        .ok_or_else(|| "--threads needs a number".to_string())
 }
 
 /// The 1-minute load average, as the machine's load at the start of a run ("unknown" off Linux).
