@@ -629,7 +629,8 @@ impl<P: GaussianModel<N, M>, const N: usize, const M: usize> Updater for Ukf<P, 
         &self.model
     }
 
-    /// The model's initial Gaussian (validated: finite, symmetric, positive definite) and context.
+    /// The filter's [`init`](Filter::init): the model's initial Gaussian (validated: finite,
+    /// symmetric, positive definite) and its context with the mean written in.
     fn initial_belief<R: Rng + ?Sized>(&self, rng: &mut R) -> Result<Self::Belief> {
         self.init(rng)
     }
