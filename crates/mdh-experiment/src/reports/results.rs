@@ -4,8 +4,8 @@
 use crate::error::ExperimentError;
 use crate::record::RunRecord;
 use crate::reference::Reference;
-use crate::spec::{Spec, SweepPoint, point_label};
-use mdh_core::{Decision, HypothesisRewardKind};
+use crate::spec::{Spec, point_label};
+use mdh_core::{Decision, HypothesisReward, HypothesisRewardKind};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -119,7 +119,8 @@ fn mean_action_counts(rs: &[&RunRecord]) -> std::collections::BTreeMap<String, f
     out
 }
 
-/// A run's discounted return under its sweep point's objective: its discounted base reward (with
+/// A run's discounted return under its sweep point's objective (`reward`, the point's
+/// [`crate::SweepPoint::hypothesis_reward`]): its discounted base reward (with
 /// the true states) plus `sum_k gamma^k w rho_H(k)`, where `rho_H(k)` is the hypothesis reward
 /// of step `k`'s transition as the MDH-BMDP pays it ([`mdh_core::HypothesisReward::weighted`]:
 /// the negative entropy of `b_H` after the step, or the resolution-time reward at the step that
@@ -127,9 +128,8 @@ fn mean_action_counts(rs: &[&RunRecord]) -> std::collections::BTreeMap<String, f
 /// on it as well as on base reward and success: a planner may rightly spend base reward to decide
 /// earlier when `w` pays for it. `None` when the point's reward needs `b_H` at every step (negative
 /// entropy) and the record holds no trace of them.
-pub fn discounted_return(point: &SweepPoint, record: &RunRecord, gamma: f64) -> Option<f64> {
+pub fn discounted_return(reward: &HypothesisReward, record: &RunRecord, gamma: f64) -> Option<f64> {
     let m = &record.metrics;
-    let reward = &point.hypothesis_reward;
     if reward.kind() == HypothesisRewardKind::NegativeEntropy && record.trace.len() != m.steps {
         return None;
     }
@@ -172,8 +172,11 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
                 .map(|r| r.metrics.discounted_base_reward)
                 .collect();
             let gamma = spec.problem.discount();
-            let returns: Option<Vec<f64>> =
-                rs.iter().map(|r| discounted_return(p, r, gamma)).collect();
+            let reward = p.hypothesis_reward(spec.rule).ok();
+            let returns: Option<Vec<f64>> = rs
+                .iter()
+                .map(|r| discounted_return(reward.as_ref()?, r, gamma))
+                .collect();
             let decide: Vec<f64> = rs
                 .iter()
                 .filter_map(|r| r.metrics.decision.as_ref().map(|d| d.t as f64))
@@ -621,14 +624,9 @@ mod tests {
         }
     }
 
-    fn point(kind: HypothesisRewardKind, w: f64) -> SweepPoint {
+    fn point(kind: HypothesisRewardKind, w: f64) -> HypothesisReward {
         let rule = mdh_core::DecisionRule::new(0.2, 4).unwrap();
-        SweepPoint {
-            index: 0,
-            reward: kind,
-            weight: w,
-            hypothesis_reward: mdh_core::HypothesisReward::new(kind, w, rule).unwrap(),
-        }
+        HypothesisReward::new(kind, w, rule).unwrap()
     }
 
     #[test]
