@@ -19,11 +19,15 @@
 //! * the base reward against `ln w` by least squares on a polynomial of degree 0 to 2
 //!   ([`BaseModel`]),
 //!
-//! takes as the candidate the grid weight of best fitted base reward among those whose fitted
-//! success reaches the target, and spends its next batch of runs on the weight whose side of the
-//! target is least certain among the candidate and the weights that would beat it if they were
-//! feasible. It stops when none of them is uncertain at the chosen confidence, or when the budget
-//! is spent. Its decisions depend only on the outcomes of the trials, never on the order in which
+//! takes as the candidate the grid weight of best fitted base reward among the *feasible* ones:
+//! those with at least [`TuneSettings::support_runs`] runs at them or at a grid neighbour whose
+//! success, shrunk towards the fit, reaches the target (a weight is never chosen on the fit
+//! alone). It spends its next batch of runs on the cheaper weight, not yet ruled out, where a
+//! batch is worth most (its probability of becoming feasible times the base reward it would
+//! gain), or on the candidate while it is uncertain. So a flat, noisy success curve about the
+//! target leads to the weight of best base reward among those whose runs support the target. It
+//! stops when nothing is open and the candidate is certain at the chosen confidence, or when the
+//! budget is spent. Its decisions depend only on the outcomes of the trials, never on the order in which
 //! an evaluator finishes them ([`Evaluator::evaluate_batch`] returns the outcomes in trial order).
 //!
 //! [`TuneReport`] gathers the tunes of several reward kinds, recommends one, and is written as
@@ -50,7 +54,8 @@
 //! let kind = tune("resolution_time", &settings, &mut MyRuns)?;
 //! assert!(kind.runs_used <= settings.budget);
 //! let choice = kind.chosen()?.clone(); // an error naming the best found if no w reaches 0.85
-//! assert!(choice.success.estimate >= 0.85);
+//! // Chosen on runs of its own: at least `support_runs` at it or at a grid neighbour.
+//! assert!(choice.nearby_runs >= settings.support_runs);
 //! let report = TuneReport::new("my problem", vec![kind]);
 //! assert_eq!(report.recommendation.unwrap().weight, choice.weight);
 //! # Ok::<(), mdh_tune::TuneError>(())
@@ -152,6 +157,15 @@ pub struct TuneSettings {
     /// The highest polynomial degree in `ln w` the success model may take (default 3, at least
     /// 1).
     pub max_degree: usize,
+    /// The runs a weight needs at it or at its grid neighbours before it can be chosen (default
+    /// 16, two batches; at least 1, at most the budget): a weight is chosen on evidence of its
+    /// own, not on the fit alone.
+    #[serde(default = "default_support_runs")]
+    pub support_runs: usize,
+}
+
+fn default_support_runs() -> usize {
+    16
 }
 
 impl TuneSettings {
@@ -168,6 +182,7 @@ impl TuneSettings {
             batch_runs: 8,
             z: 1.645,
             max_degree: 3,
+            support_runs: default_support_runs(),
         }
     }
 
@@ -238,6 +253,13 @@ impl TuneSettings {
         }
         if self.max_degree == 0 {
             return bad("max_degree", "0".into(), "must be at least 1");
+        }
+        if !(1..=self.budget).contains(&self.support_runs) {
+            return bad(
+                "support_runs",
+                self.support_runs.to_string(),
+                &format!("must be from 1 to the budget ({})", self.budget),
+            );
         }
         Ok(())
     }

@@ -38,6 +38,11 @@ pub struct CurvePoint {
     pub success: Interval,
     /// Fitted mean base reward with its interval.
     pub base_reward: Interval,
+    /// Whether the weight may be chosen: at least [`TuneSettings::support_runs`] runs at it or
+    /// at its grid neighbours whose success, shrunk towards the fit, reaches the target, and a
+    /// fit that does not put it more than one standard error below the target.
+    #[serde(default)]
+    pub feasible: bool,
 }
 
 /// A weight the tune reports (the chosen one, or the best found when the target is not
@@ -58,6 +63,14 @@ pub struct Choice {
     pub runs: usize,
     /// Of which correct in time.
     pub successes: usize,
+    /// Runs made at this weight and at its two grid neighbours (the evidence a chosen weight
+    /// needs: at least [`TuneSettings::support_runs`], meeting the target within one binomial
+    /// SE).
+    #[serde(default)]
+    pub nearby_runs: usize,
+    /// Of which correct in time.
+    #[serde(default)]
+    pub nearby_successes: usize,
     /// Their mean base reward (0 without runs).
     pub base_reward_mean: f64,
 }
@@ -247,8 +260,8 @@ impl TuneReport {
             None => s.push_str("**No reward kind reaches the target within its budget.**\n\n"),
         }
         s.push_str(
-            "| reward | status | w | success in time (fit) | base reward (fit) | P(success >= target) | runs at w (successes) | runs used | stopped |\n\
-             |---|---|---|---|---|---|---|---|---|\n",
+            "| reward | status | w | success in time (fit) | base reward (fit) | P(success >= target) | runs at w (successes) | runs at or next to w (successes) | runs used | stopped |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
         );
         for k in &self.kinds {
             let (status, c) = match &k.outcome {
@@ -257,7 +270,7 @@ impl TuneReport {
             };
             let _ = writeln!(
                 s,
-                "| {} | {status} | {} | {} | {} | {:.2} | {} ({}) | {} | {} |",
+                "| {} | {status} | {} | {} | {} | {:.2} | {} ({}) | {} ({}) | {} | {} |",
                 k.kind,
                 fmt_w(c.weight),
                 fmt_interval(&c.success, 3),
@@ -265,6 +278,8 @@ impl TuneReport {
                 c.p_reaches_target,
                 c.runs,
                 c.successes,
+                c.nearby_runs,
+                c.nearby_successes,
                 k.runs_used,
                 match k.stopped {
                     StopReason::Converged => "converged",

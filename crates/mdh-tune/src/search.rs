@@ -80,7 +80,8 @@ pub(crate) fn checked_batch<E: Evaluator>(
     Ok(outcomes)
 }
 
-/// One fit of both models and what it says about every grid point.
+/// One fit of both models, what it says about every grid point, and the runs at and next to
+/// each point.
 struct Fit {
     success: SuccessModel,
     base: BaseModel,
@@ -88,20 +89,32 @@ struct Fit {
     /// `(eta - logit(target)) / se` per grid point: how many standard errors the point's fitted
     /// success is above the target.
     margin: Vec<f64>,
+    /// Per grid point, `(runs, successes)` at it and at its two grid neighbours.
+    nearby: Vec<(usize, usize)>,
+    /// The grid on the standardised axis.
+    x: Vec<f64>,
 }
+
+/// The most runs the fit counts for in [`Fit::local`], in multiples of `support_runs`: beyond
+/// `2 support_runs` runs near a weight, they outweigh the fit there.
+const FIT_WEIGHT_CAP: f64 = 2.0;
+
+/// How far (in standard errors of the fit) below the target a weight's fitted success may be
+/// and the weight still be chosen on its nearby runs.
+const FIT_SLACK: f64 = 1.0;
 
 fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
     let grid_x: Vec<f64> = runs.grid.iter().map(|w| axis.x(*w)).collect();
-    let data: Vec<Binomial> = runs
+    let counts: Vec<(usize, usize)> = runs
         .outcomes
         .iter()
+        .map(|o| (o.len(), o.iter().filter(|r| r.success_in_time).count()))
+        .collect();
+    let data: Vec<Binomial> = counts
+        .iter()
         .zip(&grid_x)
-        .filter(|(o, _)| !o.is_empty())
-        .map(|(o, x)| Binomial {
-            x: *x,
-            runs: o.len(),
-            hits: o.iter().filter(|r| r.success_in_time).count(),
-        })
+        .filter(|((n, _), _)| *n > 0)
+        .map(|(&(runs, hits), x)| Binomial { x: *x, runs, hits })
         .collect();
     let points: Vec<(f64, f64)> = runs
         .outcomes
@@ -120,6 +133,7 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
             weight: *w,
             success: success.at(*x, s.z),
             base_reward: base.at(*x, s.z),
+            feasible: false,
         })
         .collect();
     let margin = grid_x
@@ -134,27 +148,102 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
             }
         })
         .collect();
-    Some(Fit {
+    let nearby = (0..counts.len())
+        .map(|i| {
+            counts[i.saturating_sub(1)..(i + 2).min(counts.len())]
+                .iter()
+                .fold((0, 0), |(n, h), &(a, b)| (n + a, h + b))
+        })
+        .collect();
+    let mut f = Fit {
         success,
         base,
         curve,
         margin,
-    })
+        nearby,
+        x: grid_x,
+    };
+    for i in 0..f.curve.len() {
+        f.curve[i].feasible = f.feasible(i, s);
+    }
+    Some(f)
 }
 
 impl Fit {
-    /// The grid point of best fitted base reward among those whose fitted success reaches the
-    /// target (ties: the smaller weight), or `None`.
-    fn candidate(&self) -> Option<usize> {
+    fn base(&self, i: usize) -> f64 {
+        self.curve[i].base_reward.estimate
+    }
+
+    /// The success at point `i` by its nearby runs shrunk towards the fit: the fit counts as
+    /// `n0` runs at its fitted rate, `n0` the fit's own precision there (`1 / (p (1 - p) se^2)`,
+    /// `se` on the logit scale) but at most [`FIT_WEIGHT_CAP`] x `support_runs`, so that the
+    /// runs near a weight outweigh a fit of the whole range once there are enough of them.
+    /// Returns the estimate and its standard error `sqrt(p (1 - p) / (n0 + n))`.
+    fn local(&self, i: usize, s: &TuneSettings) -> (f64, f64) {
+        let m = self.curve[i].success.estimate;
+        let (_, se) = self.success.eta(self.x[i]);
+        let precision = 1.0 / (m * (1.0 - m) * se * se);
+        let n0 = if precision.is_finite() {
+            precision.min(FIT_WEIGHT_CAP * s.support_runs as f64)
+        } else {
+            FIT_WEIGHT_CAP * s.support_runs as f64
+        };
+        let (n, h) = self.nearby[i];
+        let p = (n0 * m + h as f64) / (n0 + n as f64);
+        (p, (p * (1.0 - p) / (n0 + n as f64)).sqrt())
+    }
+
+    /// The probability that point `i` reaches the target by [`Fit::local`] (normal
+    /// approximation).
+    fn p_local(&self, i: usize, s: &TuneSettings) -> f64 {
+        let (p, se) = self.local(i, s);
+        if se > 0.0 {
+            crate::model::normal_cdf((p - s.target) / se)
+        } else {
+            f64::from(p >= s.target)
+        }
+    }
+
+    /// The probability that one more batch of `batch_runs` runs at point `i` leaves its
+    /// [`Fit::local`] success at or above the target (the batch's successes drawn at the
+    /// current estimate, normal approximation). Small for a point whose many runs sit just below
+    /// the target: another batch there would hardly change the decision.
+    fn p_flip(&self, i: usize, s: &TuneSettings) -> f64 {
+        let (p, se) = self.local(i, s);
+        let b = s.batch_runs as f64;
+        let var = b * p * (1.0 - p);
+        if !(se > 0.0 && var > 0.0) {
+            return f64::from(p >= s.target);
+        }
+        // Runs behind the estimate, n0 + n, from se^2 = p (1 - p) / (n0 + n).
+        let behind = p * (1.0 - p) / (se * se);
+        crate::model::normal_cdf((p - s.target) * (behind + b) / var.sqrt())
+    }
+
+    /// Whether point `i` has enough runs at and next to it (at least `support_runs`) and they,
+    /// shrunk towards the fit, miss the target by more than one standard error: the point is out
+    /// on its own evidence.
+    fn ruled_out_nearby(&self, i: usize, s: &TuneSettings) -> bool {
+        let (p, se) = self.local(i, s);
+        self.nearby[i].0 >= s.support_runs && p + se < s.target
+    }
+
+    /// Whether point `i` may be chosen: it has at least `support_runs` runs at it or at its grid
+    /// neighbours, their success shrunk towards the fit ([`Fit::local`]) reaches the target, and
+    /// the fit does not put it below the target by more than [`FIT_SLACK`] standard errors. A
+    /// weight without runs of its own is never chosen on the fit alone; where the fit is flat and
+    /// noisy about the target, the runs near a weight decide.
+    fn feasible(&self, i: usize, s: &TuneSettings) -> bool {
+        self.nearby[i].0 >= s.support_runs
+            && self.margin[i] > -FIT_SLACK
+            && self.local(i, s).0 >= s.target
+    }
+
+    /// The feasible grid point of best fitted base reward (ties: the smaller weight), or `None`.
+    fn candidate(&self, s: &TuneSettings) -> Option<usize> {
         (0..self.curve.len())
-            .filter(|&i| self.margin[i] >= 0.0)
-            .max_by(|&a, &b| {
-                self.curve[a]
-                    .base_reward
-                    .estimate
-                    .total_cmp(&self.curve[b].base_reward.estimate)
-                    .then(b.cmp(&a))
-            })
+            .filter(|&i| self.feasible(i, s))
+            .max_by(|&a, &b| self.base(a).total_cmp(&self.base(b)).then(b.cmp(&a)))
     }
 
     /// The grid point of highest fitted success (ties: the smaller weight).
@@ -164,25 +253,40 @@ impl Fit {
             .unwrap_or(0)
     }
 
-    /// The points whose side of the target decides the choice and is uncertain at `z`: the
-    /// candidate if its success is not yet above the target by `z` standard errors, and every
-    /// point of better fitted base reward whose success is not yet below it by `z` (without a
-    /// candidate: every point not yet below).
-    fn undecided(&self, candidate: Option<usize>, z: f64) -> Vec<usize> {
+    /// Where the next batch goes, or `None` when the choice is decided. Open points are those
+    /// that would beat the candidate (better fitted base reward; every point without a
+    /// candidate) and are not yet feasible but may be: the fit does not put them below the
+    /// target by `z` standard errors, and their nearby runs do not rule them out. The open point
+    /// of highest value gets the batch: the probability that a batch makes it feasible
+    /// ([`Fit::p_flip`]) times the fitted base reward it would gain over the candidate (without
+    /// one, over the worst fitted base reward on the grid); ties, as when the base reward is
+    /// flat, go to the higher probability, then to the smaller weight. Without an open point,
+    /// the candidate itself gets the batch while its success is not above the target at
+    /// confidence `z`.
+    fn next(&self, candidate: Option<usize>, s: &TuneSettings) -> Option<usize> {
         let n = self.curve.len();
-        match candidate {
-            Some(c) => (0..n)
-                .filter(|&i| {
-                    if i == c {
-                        self.margin[i] < z
-                    } else {
-                        self.curve[i].base_reward.estimate > self.curve[c].base_reward.estimate
-                            && self.margin[i] > -z
-                    }
-                })
-                .collect(),
-            None => (0..n).filter(|&i| self.margin[i] > -z).collect(),
-        }
+        let reference = match candidate {
+            Some(c) => self.base(c),
+            None => (0..n).map(|i| self.base(i)).fold(f64::INFINITY, f64::min),
+        };
+        let value = |i: usize| {
+            let p = self.p_flip(i, s);
+            (p * (self.base(i) - reference), p)
+        };
+        // `max_by` keeps the last of equals; iterating in reverse makes ties go to the smaller
+        // weight.
+        (0..n)
+            .rev()
+            .filter(|&i| {
+                candidate.is_none_or(|c| self.base(i) > self.base(c))
+                    && !self.feasible(i, s)
+                    && self.margin[i] > -s.z
+                    && !self.ruled_out_nearby(i, s)
+            })
+            .map(|i| (i, value(i)))
+            .max_by(|(_, a), (_, b)| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)))
+            .map(|(i, _)| i)
+            .or(candidate.filter(|&c| self.p_local(c, s) < crate::model::normal_cdf(s.z)))
     }
 }
 
@@ -190,10 +294,12 @@ impl Fit {
 ///
 /// The opening design makes [`TuneSettings::initial_runs`] runs at each of
 /// [`TuneSettings::initial_points`]; then, while the budget lasts, each round fits both models,
-/// takes the candidate (best fitted base reward among the weights whose fitted success reaches
-/// the target) and makes [`TuneSettings::batch_runs`] runs at the undecided weight whose fitted
-/// success is fewest standard errors from the target (ties: the smaller weight). It stops when
-/// no weight is undecided or the budget is spent. The result says whether the target was
+/// takes the candidate (best fitted base reward among the feasible weights: those with
+/// [`TuneSettings::support_runs`] runs at or next to them that, with the fit, support the target)
+/// and makes [`TuneSettings::batch_runs`] runs where they are worth most: at the open weight
+/// (cheaper than the candidate, not ruled out) of highest probability of becoming feasible times
+/// base reward gained, else at the candidate while it is not certain. It stops when nothing is
+/// open and the candidate is certain at `z`, or when the budget is spent. The result says whether the target was
 /// reached ([`KindTune::chosen`] turns a miss into [`TuneError::TargetNotReached`]).
 pub fn tune<E: Evaluator>(
     kind: &str,
@@ -222,25 +328,13 @@ pub fn tune<E: Evaluator>(
                 runs.used()
             ))
         })?;
-        let candidate = f.candidate();
-        let undecided = f.undecided(candidate, settings.z);
-        if undecided.is_empty() {
+        let Some(next) = f.next(f.candidate(settings), settings) else {
             break (f, StopReason::Converged);
-        }
+        };
         let left = settings.budget - runs.used();
         if left == 0 {
             break (f, StopReason::BudgetSpent);
         }
-        let next = undecided
-            .iter()
-            .copied()
-            .min_by(|&a, &b| {
-                f.margin[a]
-                    .abs()
-                    .total_cmp(&f.margin[b].abs())
-                    .then(a.cmp(&b))
-            })
-            .unwrap_or(undecided[0]);
         runs.make(eval, &[(next, settings.batch_runs.min(left))])?;
     };
     let choice = |point: usize| {
@@ -256,6 +350,8 @@ pub fn tune<E: Evaluator>(
                 .p_reaches(axis.x(runs.grid[point]), settings.target),
             runs: o.len(),
             successes: o.iter().filter(|r| r.success_in_time).count(),
+            nearby_runs: f.nearby[point].0,
+            nearby_successes: f.nearby[point].1,
             base_reward_mean: if o.is_empty() {
                 0.0
             } else {
@@ -263,7 +359,7 @@ pub fn tune<E: Evaluator>(
             },
         }
     };
-    let outcome = match f.candidate() {
+    let outcome = match f.candidate(settings) {
         Some(c) => Outcome::Chosen { choice: choice(c) },
         None => Outcome::NotReached {
             best: choice(f.most_successful()),

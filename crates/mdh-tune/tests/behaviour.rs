@@ -73,7 +73,7 @@ fn an_empty_weight_range_is_refused() {
 
 #[test]
 fn other_bad_settings_name_their_field() {
-    let cases: [(&str, TuneSettings); 6] = [
+    let cases: [(&str, TuneSettings); 8] = [
         (
             "budget",
             TuneSettings {
@@ -113,6 +113,20 @@ fn other_bad_settings_name_their_field() {
             "max_degree",
             TuneSettings {
                 max_degree: 0,
+                ..settings()
+            },
+        ),
+        (
+            "support_runs",
+            TuneSettings {
+                support_runs: 0,
+                ..settings()
+            },
+        ),
+        (
+            "support_runs",
+            TuneSettings {
+                support_runs: 121,
                 ..settings()
             },
         ),
@@ -381,7 +395,8 @@ fn the_report_recommends_and_is_written() {
 }
 
 /// With a base reward that does not depend on w (every run pays 3.0), every feasible weight is
-/// as good as any other: the tie goes to the smallest feasible grid weight, and nothing is NaN.
+/// as good as any other: the tie goes to the smallest feasible grid weight (one with runs at or
+/// next to it that support the target), and nothing is NaN.
 #[test]
 fn a_flat_base_reward_takes_the_smallest_feasible_weight() {
     let mut e = Synthetic::new(curve, |_| 3.0, 0.0, 2);
@@ -390,9 +405,11 @@ fn a_flat_base_reward_takes_the_smallest_feasible_weight() {
     assert_eq!(k.base_model.degree, 0);
     assert_eq!(c.base_reward.estimate, 3.0);
     let feasible: Vec<usize> = (0..k.curve.len())
-        .filter(|&i| k.curve[i].success.estimate >= 0.85)
+        .filter(|&i| k.curve[i].feasible)
         .collect();
     assert_eq!(Some(&c.point), feasible.first());
+    assert!(c.nearby_runs >= settings().support_runs);
+    assert!(c.nearby_successes as f64 >= 0.7 * c.nearby_runs as f64);
     assert!(!TuneReport::new("flat", vec![k]).to_json().contains("NaN"));
 }
 
