@@ -1,5 +1,6 @@
 //! `mdh tune` through the library: its runs are ordinary run records of the derived config (the
-//! folder reads back like any other), a second tune over the folder runs nothing and writes the
+//! folder reads back like any other, and `mdh report` on it does not call the untried weights
+//! missing), a second tune over the folder runs nothing and writes the
 //! same report, the thread count changes nothing, and bad input is refused naming the setting.
 
 use mdh_experiment::tune::{TuneOptions, derived_config, tune};
@@ -44,6 +45,18 @@ fn a_tune_is_ordinary_runs_resumes_and_ignores_threads() {
     for f in ["tune.md", "tune-resolution_time.svg", "tune-entropy.svg"] {
         assert!(one.join(f).is_file(), "{f}");
     }
+
+    // `mdh report` over the tune's folder: the weights the tuner never tried are not missing
+    // runs, and the summary has a row per tried weight only.
+    let rep = mdh_experiment::report(&one, &registry).unwrap();
+    assert!(rep.missing.is_empty(), "{} missing", rep.missing.len());
+    let tried: usize = first.report.kinds.iter().map(|k| k.tried.len()).sum();
+    assert_eq!(rep.summary.as_ref().unwrap().len(), tried);
+    let md = std::fs::read_to_string(one.join("summary.md")).unwrap();
+    assert!(
+        !md.contains("Incomplete") && md.contains("A tune's folder"),
+        "{md}"
+    );
 
     // Again over the same folder: nothing to run, the same report.
     let again = tune(&config(), &registry, &options(0.2, &one, 2)).unwrap();

@@ -13,6 +13,7 @@ use crate::schema::{Config, config_hash};
 use crate::spec::{Registry, Spec};
 use crate::store::{self, CONFIG_FILE};
 use mdh_sim::{Shard, Unit};
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// How to run an experiment.
@@ -244,18 +245,45 @@ pub fn resolved_config_text(spec: &Spec, folder: &Path) -> Result<String, Experi
         })
 }
 
-/// Writes `summary.csv`, `summary.md`, `runs.csv` (one row per run) and the plots for `records`.
+/// Whether `folder` is a tune's (it holds `mdh tune`'s report): its config's sweep is the
+/// tuner's grid of candidate weights, of which only those the tuner tried have runs, so the
+/// others are not missing runs.
+fn is_tune_folder(folder: &Path) -> bool {
+    folder.join(mdh_tune::REPORT_JSON).is_file()
+}
+
+/// Writes `summary.csv`, `summary.md`, `runs.csv` (one row per run) and the plots for `records`;
+/// in a tune's folder, only for the weights the tuner tried.
 pub fn finalize(
     folder: &Path,
     spec: &Spec,
     records: &[RunRecord],
 ) -> Result<(Vec<SummaryRow>, Vec<PathBuf>), ExperimentError> {
-    let rows = summarise(spec, records);
+    let tune = is_tune_folder(folder);
+    let mut rows = summarise(spec, records);
+    if tune {
+        rows.retain(|r| r.runs > 0);
+    }
     let csv = folder.join("summary.csv");
     let md = folder.join("summary.md");
     files::write_atomic(&csv, &results::to_csv(&rows)?)?;
-    let missing = store::missing_units(spec, records);
-    files::write_atomic(&md, &results::to_markdown(spec, &rows, missing.len()))?;
+    let missing = if tune {
+        0
+    } else {
+        store::missing_units(spec, records).len()
+    };
+    let mut text = results::to_markdown(spec, &rows, missing);
+    if tune {
+        let _ = writeln!(
+            text,
+            "\nA tune's folder (`tune.md`): the {} runs `mdh tune` made, at the {} of the config's \
+             {} candidate weights it tried; it never asked for the others, so none is missing.",
+            records.len(),
+            rows.len(),
+            spec.points.len()
+        );
+    }
+    files::write_atomic(&md, &text)?;
     let per_run = folder.join("runs.csv");
     files::write_atomic(&per_run, &results::runs_csv(records)?)?;
     let mut files = vec![csv, md, per_run];
@@ -341,7 +369,11 @@ fn summarised(
         folder: folder.to_path_buf(),
         ran: 0,
         skipped: records.len(),
-        missing: store::missing_units(spec, &records),
+        missing: if is_tune_folder(folder) {
+            Vec::new()
+        } else {
+            store::missing_units(spec, &records)
+        },
         records,
         summary: Some(rows),
         files,

@@ -72,8 +72,8 @@ pub use check::{GridChoice, WeightRuns, grid_choice, validate};
 pub use model::{BaseModel, Interval, SuccessModel};
 pub use plot::tune_plot;
 pub use report::{
-    Choice, CurvePoint, KindTune, Outcome, Recommendation, RunRow, StopReason, TriedWeight,
-    TuneReport, write_report,
+    Choice, CurvePoint, KindTune, Outcome, REPORT_JSON, Recommendation, RunRow, StopReason,
+    TriedWeight, TuneReport, write_report,
 };
 pub use search::tune;
 

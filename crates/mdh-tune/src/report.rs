@@ -348,6 +348,10 @@ pub(crate) fn fmt_w(w: f64) -> String {
     }
 }
 
+/// The file name of a tune's JSON report ([`write_report`]): its presence marks a folder whose
+/// runs are a tune's, made at the weights the tuner chose to try.
+pub const REPORT_JSON: &str = "tune.json";
+
 /// Writes `tune.md`, `tune.json` and `tune-KIND.svg` per kind into `folder` (created if
 /// missing), each through a temporary file and a rename; returns the paths.
 pub fn write_report(folder: &Path, report: &TuneReport) -> Result<Vec<PathBuf>, TuneError> {
@@ -357,7 +361,7 @@ pub fn write_report(folder: &Path, report: &TuneReport) -> Result<Vec<PathBuf>, 
     })?;
     let mut files = vec![
         (folder.join("tune.md"), report.to_markdown()),
-        (folder.join("tune.json"), report.to_json()),
+        (folder.join(REPORT_JSON), report.to_json()),
     ];
     for k in &report.kinds {
         files.push((
