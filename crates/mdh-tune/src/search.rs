@@ -164,7 +164,7 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
         x: grid_x,
     };
     for i in 0..f.curve.len() {
-        f.curve[i].feasible = f.feasible(i, s);
+        f.curve[i].feasible = f.supported(i, s);
     }
     Some(f)
 }
@@ -228,21 +228,22 @@ impl Fit {
         self.nearby[i].0 >= s.support_runs && p + se < s.target
     }
 
-    /// Whether point `i` may be chosen: it has at least `support_runs` runs at it or at its grid
+    /// Whether point `i` may be chosen (computed once per fit into its curve point's
+    /// `feasible`): it has at least `support_runs` runs at it or at its grid
     /// neighbours, their success shrunk towards the fit ([`Fit::local`]) reaches the target, and
     /// the fit does not put it below the target by more than [`FIT_SLACK`] standard errors. A
     /// weight without runs of its own is never chosen on the fit alone; where the fit is flat and
     /// noisy about the target, the runs near a weight decide.
-    fn feasible(&self, i: usize, s: &TuneSettings) -> bool {
+    fn supported(&self, i: usize, s: &TuneSettings) -> bool {
         self.nearby[i].0 >= s.support_runs
             && self.margin[i] > -FIT_SLACK
             && self.local(i, s).0 >= s.target
     }
 
     /// The feasible grid point of best fitted base reward (ties: the smaller weight), or `None`.
-    fn candidate(&self, s: &TuneSettings) -> Option<usize> {
+    fn candidate(&self) -> Option<usize> {
         (0..self.curve.len())
-            .filter(|&i| self.feasible(i, s))
+            .filter(|&i| self.curve[i].feasible)
             .max_by(|&a, &b| self.base(a).total_cmp(&self.base(b)).then(b.cmp(&a)))
     }
 
@@ -279,7 +280,7 @@ impl Fit {
             .rev()
             .filter(|&i| {
                 candidate.is_none_or(|c| self.base(i) > self.base(c))
-                    && !self.feasible(i, s)
+                    && !self.curve[i].feasible
                     && self.margin[i] > -s.z
                     && !self.ruled_out_nearby(i, s)
             })
@@ -328,7 +329,7 @@ pub fn tune<E: Evaluator>(
                 runs.used()
             ))
         })?;
-        let Some(next) = f.next(f.candidate(settings), settings) else {
+        let Some(next) = f.next(f.candidate(), settings) else {
             break (f, StopReason::Converged);
         };
         let left = settings.budget - runs.used();
@@ -359,7 +360,7 @@ pub fn tune<E: Evaluator>(
             },
         }
     };
-    let outcome = match f.candidate(settings) {
+    let outcome = match f.candidate() {
         Some(c) => Outcome::Chosen { choice: choice(c) },
         None => Outcome::NotReached {
             best: choice(f.most_successful()),
