@@ -713,6 +713,35 @@ where
     batches.remainder()
 }
 
+/// The unnormalised weights `w_j = prior_j * e_j` (`prior` `None`: a resampled prior, every
+/// `prior_j` taken as 1) with `e_j = shifted_exp(ll_j)`, and their sum in particle order.
+/// Generic over `shifted_exp` so that the caller's choice of it is made once per update, not
+/// once per particle.
+#[inline(always)]
+fn weigh(ll: &[f64], prior: Option<&[f64]>, shifted_exp: impl Fn(f64) -> f64) -> (Vec<f64>, f64) {
+    let mut sum = 0.0;
+    let weights = match prior {
+        None => ll
+            .iter()
+            .map(|&l| {
+                let w = shifted_exp(l);
+                sum += w;
+                w
+            })
+            .collect(),
+        Some(prior) => ll
+            .iter()
+            .zip(prior)
+            .map(|(&l, &w0)| {
+                let w = w0 * shifted_exp(l);
+                sum += w;
+                w
+            })
+            .collect(),
+    };
+    (weights, sum)
+}
+
 /// Phase 1 of an SIR update: fills `ancestors` with the index of the prior particle each new
 /// particle descends from, in order, and returns whether the prior was resampled (systematic
 /// resampling when its ESS is below the threshold, one draw of `rng`; otherwise every particle
@@ -851,21 +880,19 @@ impl<S> Propagated<S> {
 
         // w'_j = w_j exp(ll_j - max ll): no logarithm of the prior weights is needed, and the sum
         // is at least the prior weight of the best-explaining particle.
-        let mut weights = Vec::with_capacity(n);
-        let mut sum = 0.0;
-        if resample {
-            for &l in &ll {
-                let w = (l - max_ll).exp();
-                sum += w;
-                weights.push(w);
-            }
-            sum *= inv_n;
+        // When every log-likelihood is 0 (a factor the observation says nothing about), every
+        // shifted one is 0 and `exp(0) = 1` exactly: the same weights without an `exp` each.
+        // (The scan runs only when the largest is exactly 0, which an informative likelihood
+        // almost never gives, and stops at the first term that is not 0.)
+        let uninformative = max_ll == 0.0 && ll.iter().all(|&l| l == 0.0);
+        let prior = (!resample).then_some(&b.weights[..]);
+        let (mut weights, mut sum) = if uninformative {
+            weigh(&ll, prior, |_| 1.0)
         } else {
-            for (&l, &w0) in ll.iter().zip(&b.weights) {
-                let w = w0 * (l - max_ll).exp();
-                sum += w;
-                weights.push(w);
-            }
+            weigh(&ll, prior, |l| (l - max_ll).exp())
+        };
+        if resample {
+            sum *= inv_n;
         }
         let mut log_marginal_likelihood = max_ll + sum.ln();
         if sum < f64::MIN_POSITIVE {
@@ -1045,5 +1072,51 @@ mod tests {
             seen[usize::from(want)] += 1;
         }
         assert!(seen[0] > 50 && seen[1] > 50, "{seen:?}");
+    }
+
+    /// Weighting with every log-likelihood 0 (the shortcut without `exp`) gives the weights, bit
+    /// for bit, that a constant log-likelihood `c` gives through the `exp` path, and a log
+    /// marginal likelihood smaller by exactly `c`; resampled and weighted priors, zero weights
+    /// included.
+    #[test]
+    fn an_uninformative_observation_weights_as_exp_would() {
+        use rand::RngExt;
+        let mut rng = mdh_core::rng_from_seed(11);
+        let finish = |b: &ParticleBelief<u32>, resampled: bool, l: f64| {
+            let n = b.len();
+            let mut out = Propagated::new(n, resampled);
+            let ancestors: Vec<usize> = (0..n).collect();
+            for (j, &k) in ancestors.iter().enumerate() {
+                out.push::<1>(b, &[k], [j as u32], [l], [0.0]);
+            }
+            out.finish(b).unwrap()
+        };
+        for case in 0..60 {
+            let n = 1 + case % 13;
+            let weights: Vec<f64> = (0..n)
+                .map(|j| if j % 4 == 3 { 0.0 } else { rng.random::<f64>() })
+                .collect();
+            let Ok(b) = ParticleBelief::from_weighted((0..n as u32).collect(), weights) else {
+                continue;
+            };
+            for resampled in [false, true] {
+                let zero = finish(&b, resampled, 0.0);
+                for c in [-3.7, 1e-300, 42.0] {
+                    let shifted = finish(&b, resampled, c);
+                    let bits = |u: &Update<ParticleBelief<u32>>| {
+                        u.belief
+                            .weights()
+                            .iter()
+                            .map(|w| w.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert_eq!(bits(&zero), bits(&shifted), "case {case}, c {c}");
+                    assert_eq!(
+                        zero.log_marginal_likelihood + c,
+                        shifted.log_marginal_likelihood
+                    );
+                }
+            }
+        }
     }
 }

@@ -156,15 +156,21 @@ impl Beams {
     fn sum(&self, o: &VdpObservation, d: f64, active: usize) -> f64 {
         let mut ll = self.ln_detect[usize::from(!o.detected)];
         for (k, &r) in o.ranges.iter().enumerate() {
-            let (ln_norm, inv_var) = if k == active {
-                (self.ln_norm[0], self.inv_var[0])
-            } else {
-                (self.ln_norm[1], self.inv_var[1])
-            };
-            let e = r - d;
-            ll += ln_norm - 0.5 * e * e * inv_var;
+            ll += self.term(k == active, r, d);
         }
         ll
+    }
+
+    /// Beam `k`'s term `ln N(r; d, sigma_k^2)` (`accurate`: beam `k` is the active one).
+    #[inline(always)]
+    fn term(&self, accurate: bool, r: f64, d: f64) -> f64 {
+        let (ln_norm, inv_var) = if accurate {
+            (self.ln_norm[0], self.inv_var[0])
+        } else {
+            (self.ln_norm[1], self.inv_var[1])
+        };
+        let e = r - d;
+        ln_norm - 0.5 * e * e * inv_var
     }
 }
 
@@ -359,7 +365,9 @@ impl VdpTrack {
     /// [`position_log_likelihood`](Self::position_log_likelihood) of a batch of positions given
     /// as coordinate arrays, the lanes computed in lock-step at the dispatched vector level: each
     /// lane evaluates the single rule's expressions in its order, so every value is the same, bit
-    /// for bit, whatever the batch size or the vector level.
+    /// for bit, whatever the batch size or the vector level. The loops run beam by beam over the
+    /// lanes (distances and active beams first, the non-finite distances set to `-inf` last), so
+    /// that each beam's term is one vector operation over the batch.
     #[inline]
     fn position_log_likelihoods<const B: usize>(
         &self,
@@ -376,15 +384,27 @@ impl VdpTrack {
         self.simd.run(
             #[inline(always)]
             move || {
-                std::array::from_fn(|i| {
-                    let p = Vector2::new(x[i], y[i]);
-                    let d = p.norm();
-                    if !d.is_finite() {
-                        return f64::NEG_INFINITY;
+                let d: [f64; B] = std::array::from_fn(|i| Vector2::new(x[i], y[i]).norm());
+                let active: [usize; B] = if o.detected {
+                    std::array::from_fn(|i| active_beam(&Vector2::new(x[i], y[i])))
+                } else {
+                    [BEAMS; B]
+                };
+                let mut ll = [beams.ln_detect[usize::from(!o.detected)]; B];
+                for (k, &r) in o.ranges.iter().enumerate() {
+                    for ((ll, &d), &active) in ll.iter_mut().zip(&d).zip(&active) {
+                        // Both terms, then the lane's one selected: no branch, so the lanes
+                        // vectorise.
+                        let (accurate, coarse) = (beams.term(true, r, d), beams.term(false, r, d));
+                        *ll += if k == active { accurate } else { coarse };
                     }
-                    let active = if o.detected { active_beam(&p) } else { BEAMS };
-                    beams.sum(&o, d, active)
-                })
+                }
+                for (ll, d) in ll.iter_mut().zip(d) {
+                    if !d.is_finite() {
+                        *ll = f64::NEG_INFINITY;
+                    }
+                }
+                ll
             },
         )
     }
