@@ -517,15 +517,30 @@ impl Sda {
         }
     }
 
-    /// The noise-free dynamics over one decision step.
+    /// The noise-free dynamics over one decision step: [`propagate`] over `step_s`, computed as a
+    /// batch of one through the lane path of the batched transitions, so that a single state and
+    /// a batch give the same bits on every machine (the lanes' `exp` is the same rule everywhere;
+    /// on x86-64 glibc with FMA it is `f64::exp`'s, so this is `propagate`'s result bit for bit).
     pub fn propagate_step(&self, x: &OrbitState) -> OrbitState {
-        propagate(
-            x,
+        let [y] = self.propagate_batch([x]);
+        y
+    }
+
+    /// The orbits of `x` integrated in lock-step ([`propagate_lanes`]) at the dispatched vector
+    /// level: lane by lane the expressions of [`propagate`].
+    fn propagate_batch<const B: usize>(&self, x: [&OrbitState; B]) -> [OrbitState; B] {
+        let lanes: [[f64; B]; 6] = std::array::from_fn(|j| std::array::from_fn(|i| x[i][j]));
+        let (step, max_sub, b, forces) = (
             self.params.step_s,
             self.params.max_substep_s,
             self.b,
             self.params.forces,
-        )
+        );
+        let y = self.simd.run(
+            #[inline(always)]
+            move || propagate_lanes(&lanes, step, max_sub, b, forces),
+        );
+        std::array::from_fn(|i| OrbitState::from_fn(|j, _| y[j][i]))
     }
 
     /// Adds one step's white-acceleration process noise to `x` (nothing when its PSD is 0).
@@ -722,19 +737,9 @@ impl GaussianModel<6, 3> for Sda {
     /// The batch's orbits integrated in lock-step ([`propagate_lanes`]) at the dispatched vector
     /// level: the same bits as one [`mean_transition`](Self::mean_transition) per state.
     fn mean_transitions<const B: usize>(&self, s: [&SdaState; B], _a: &SdaAction) -> [SdaState; B] {
-        let x: [[f64; B]; 6] = std::array::from_fn(|j| std::array::from_fn(|i| s[i].x[j]));
-        let (step, max_sub, b, forces) = (
-            self.params.step_s,
-            self.params.max_substep_s,
-            self.b,
-            self.params.forces,
-        );
-        let y = self.simd.run(
-            #[inline(always)]
-            move || propagate_lanes(&x, step, max_sub, b, forces),
-        );
+        let y = self.propagate_batch(s.map(|s| &s.x));
         std::array::from_fn(|i| SdaState {
-            x: OrbitState::from_fn(|j, _| y[j][i]),
+            x: y[i],
             t: s[i].t + 1,
         })
     }

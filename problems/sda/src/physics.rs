@@ -11,6 +11,8 @@
 
 use nalgebra::{SVector, Vector3};
 
+mod exp;
+
 /// Earth's gravitational parameter `GM` in m^3/s^2.
 pub const GM: f64 = 3.986_004_415e14;
 /// Earth's equatorial radius in metres (also the radius of the spherical Earth used here).
@@ -92,6 +94,27 @@ pub fn density(h_m: f64) -> f64 {
     let h_km = h_m / 1000.0;
     let (h0, rho0, scale) = density_band(h_km);
     rho0 * (-(h_km - h0) / scale).exp()
+}
+
+/// [`density`] of every lane: the band look-ups lane by lane, the arithmetic and the exponential
+/// vectorised. The exponential is glibc's rule written out ([`exp::exp_lanes`]), the same on
+/// every machine; where `f64::exp` is that rule (x86-64 glibc on a CPU with FMA) each lane has
+/// [`density`]'s bits, elsewhere it may differ from it in the last bit.
+#[inline(always)]
+fn density_lanes<const B: usize>(h_m: [f64; B]) -> [f64; B] {
+    // plain loops (inlined into the caller's vector context)
+    let (mut arg, mut rho0) = ([0.0; B], [0.0; B]);
+    for i in 0..B {
+        let h_km = h_m[i] / 1000.0;
+        let (h0, rho, scale) = density_band(h_km);
+        arg[i] = -(h_km - h0) / scale;
+        rho0[i] = rho;
+    }
+    let mut e = exp::exp_lanes(arg);
+    for i in 0..B {
+        e[i] *= rho0[i];
+    }
+    e
 }
 
 /// Which perturbations the dynamics include (two-body gravity is always on).
@@ -178,8 +201,9 @@ fn substeps(duration: f64, max_substep: f64) -> (usize, f64) {
 /// `B` ECI states as coordinate arrays (structure of arrays): `x[j][i]` is coordinate `j` of state
 /// `i`. The lane functions below evaluate, lane by lane, exactly the expressions of their scalar
 /// counterparts ([`acceleration`], [`rk4_step`], [`propagate`]), so each lane's result is
-/// bit-identical to the scalar one while the lanes vectorise (the density's table look-up and
-/// `exp` stay one scalar call per lane).
+/// bit-identical to the scalar one while the lanes vectorise (the density's table look-up stays
+/// one scalar load per lane; its `exp` is glibc's rule written out, `f64::exp`'s bits on x86-64
+/// glibc with FMA). Every batch size and vector level gives the same bits on any machine.
 pub type OrbitLanes<const B: usize> = [[f64; B]; 6];
 
 /// [`acceleration`] of every lane of `x`.
@@ -206,8 +230,8 @@ fn acceleration_lanes<const B: usize>(
         }
     }
     if forces.drag && b > 0.0 {
-        // the density lane by lane (table look-up and exp), then the drag term vectorised
-        let rho: [f64; B] = std::array::from_fn(|i| density(rn[i] - R_EARTH));
+        // the density (table look-ups lane by lane, the exponential vectorised), then the drag
+        let rho: [f64; B] = density_lanes(std::array::from_fn(|i| rn[i] - R_EARTH));
         for i in 0..B {
             let v0 = x[3][i] + OMEGA_EARTH * x[1][i];
             let v1 = x[4][i] - OMEGA_EARTH * x[0][i];

@@ -535,6 +535,45 @@ fn batched_mean_transitions_are_bit_identical_to_single_ones() {
     }
 }
 
+/// On x86-64 glibc with FMA, whose `exp` is the rule the lanes write out, a decision step by the
+/// lane path (`propagate_step`, any vector level) is the scalar `physics::propagate`'s result bit
+/// for bit: the lane path's `exp` changed no result of the shipped configurations there.
+#[cfg(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu"))]
+#[test]
+fn the_lane_path_is_the_scalar_propagation_bit_for_bit_on_glibc_with_fma() {
+    use mdh_core::Vectorizer;
+    use mdh_core::rand::RngExt;
+    if !std::arch::is_x86_feature_detected!("fma") {
+        return;
+    }
+    let p = SdaParams::default();
+    let mut rng = rng_from_seed(43);
+    for v in Vectorizer::available() {
+        for m in Sda::hypotheses(&p).unwrap() {
+            let m = m.with_vectorizer(v);
+            for _ in 0..200 {
+                let mut x = m.initial_mean();
+                let scale = rng.random_range(0.97..1.12);
+                for j in 0..3 {
+                    x[j] *= scale;
+                    x[j + 3] *= rng.random_range(0.95..1.05);
+                }
+                let want = sda::physics::propagate(
+                    &x,
+                    p.step_s,
+                    p.max_substep_s,
+                    m.ooi_ballistic_coefficient(),
+                    p.forces,
+                );
+                let got = m.propagate_step(&x);
+                for j in 0..6 {
+                    assert_eq!(got[j].to_bits(), want[j].to_bits(), "{} {j}", v.name());
+                }
+            }
+        }
+    }
+}
+
 /// The batched noisy propagation (`Pomdp::transitions`, which MdhPomcpow's bags use) gives the
 /// bits and consumes the random stream of `B` calls of `transition` in order, for every
 /// hypothesis and every action (the transition ignores the action).
