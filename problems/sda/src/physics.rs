@@ -81,12 +81,19 @@ const fn band_of_km() -> [u8; LAST_BAND_KM + 1] {
 }
 
 /// The row of [`DENSITY_TABLE`] for altitude `h_km`: the one with the largest `h0 <= h_km`, the
-/// first below 0 (and for NaN), the last above 1000 km. A table look-up by whole kilometres (the
-/// cast truncates, saturates at 0 and maps NaN to 0), the same row as a scan of the table.
+/// first below 0 (and for NaN), the last above 1000 km. A table look-up by whole kilometres, the
+/// same row as a scan of the table: `h_km` clamped to `[0, 1000]` (`f64::max` maps NaN to 0),
+/// then truncated, which is `(h_km as usize).min(1000)` for every input but vectorises (the
+/// saturating cast to `usize` has no vector instruction and was 4 % of a GM-UKF update).
 #[inline]
 fn density_band(h_km: f64) -> (f64, f64, f64) {
-    let km = (h_km as usize).min(LAST_BAND_KM);
-    DENSITY_TABLE[usize::from(BAND_OF_KM[km])]
+    DENSITY_TABLE[usize::from(BAND_OF_KM[band_index(h_km)])]
+}
+
+/// The index into [`BAND_OF_KM`] of altitude `h_km` (see [`density_band`]).
+#[inline(always)]
+fn band_index(h_km: f64) -> usize {
+    h_km.max(0.0).min(LAST_BAND_KM as f64) as i32 as usize
 }
 
 /// Atmospheric density in kg/m^3 at altitude `h_m` metres (exponential model, [`DENSITY_TABLE`]).
@@ -102,12 +109,18 @@ pub fn density(h_m: f64) -> f64 {
 /// [`density`]'s bits, elsewhere it may differ from it in the last bit.
 #[inline(always)]
 fn density_lanes<const B: usize>(h_m: [f64; B]) -> [f64; B] {
-    // plain loops (inlined into the caller's vector context)
+    // plain loops (inlined into the caller's vector context); only the look-ups are scalar
+    let (mut h_km, mut row) = ([0.0; B], [0u8; B]);
+    for i in 0..B {
+        h_km[i] = h_m[i] / 1000.0;
+    }
+    for i in 0..B {
+        row[i] = BAND_OF_KM[band_index(h_km[i])];
+    }
     let (mut arg, mut rho0) = ([0.0; B], [0.0; B]);
     for i in 0..B {
-        let h_km = h_m[i] / 1000.0;
-        let (h0, rho, scale) = density_band(h_km);
-        arg[i] = -(h_km - h0) / scale;
+        let (h0, rho, scale) = DENSITY_TABLE[usize::from(row[i])];
+        arg[i] = -(h_km[i] - h0) / scale;
         rho0[i] = rho;
     }
     let mut e = exp::exp_lanes(arg);
@@ -206,23 +219,40 @@ fn substeps(duration: f64, max_substep: f64) -> (usize, f64) {
 /// glibc with FMA). Every batch size and vector level gives the same bits on any machine.
 pub type OrbitLanes<const B: usize> = [[f64; B]; 6];
 
-/// [`acceleration`] of every lane of `x`.
+/// [`acceleration`] of every lane of `x`. Plain loops over the lanes, one per quantity (each
+/// vectorises on its own, and a loop is inlined into the caller's vector context, where
+/// `std::array::from_fn` was left an out-of-line call compiled for the baseline instruction set).
 #[inline(always)]
 fn acceleration_lanes<const B: usize>(
     x: &OrbitLanes<B>,
     b: f64,
     forces: ForceModel,
 ) -> [[f64; B]; 3] {
-    // One simple loop per quantity (each vectorises on its own).
     let (r0, r1, r2v) = (&x[0], &x[1], &x[2]);
-    let r2: [f64; B] = std::array::from_fn(|i| r0[i] * r0[i] + r1[i] * r1[i] + r2v[i] * r2v[i]);
-    let rn: [f64; B] = r2.map(f64::sqrt);
-    let g: [f64; B] = std::array::from_fn(|i| -GM / (r2[i] * rn[i]));
-    let mut a: [[f64; B]; 3] = std::array::from_fn(|j| std::array::from_fn(|i| x[j][i] * g[i]));
+    let (mut r2, mut rn, mut g) = ([0.0; B], [0.0; B], [0.0; B]);
+    for i in 0..B {
+        r2[i] = r0[i] * r0[i] + r1[i] * r1[i] + r2v[i] * r2v[i];
+    }
+    for i in 0..B {
+        rn[i] = r2[i].sqrt();
+    }
+    for i in 0..B {
+        g[i] = -GM / (r2[i] * rn[i]);
+    }
+    let mut a = [[0.0; B]; 3];
+    for j in 0..3 {
+        for i in 0..B {
+            a[j][i] = x[j][i] * g[i];
+        }
+    }
     if forces.j2 {
-        let z2: [f64; B] = std::array::from_fn(|i| r2v[i] * r2v[i] / r2[i]);
-        let f: [f64; B] =
-            std::array::from_fn(|i| -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2[i] * r2[i] * rn[i]));
+        let (mut z2, mut f) = ([0.0; B], [0.0; B]);
+        for i in 0..B {
+            z2[i] = r2v[i] * r2v[i] / r2[i];
+        }
+        for i in 0..B {
+            f[i] = -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2[i] * r2[i] * rn[i]);
+        }
         for i in 0..B {
             a[0][i] += f[i] * r0[i] * (1.0 - 5.0 * z2[i]);
             a[1][i] += f[i] * r1[i] * (1.0 - 5.0 * z2[i]);
@@ -231,7 +261,11 @@ fn acceleration_lanes<const B: usize>(
     }
     if forces.drag && b > 0.0 {
         // the density (table look-ups lane by lane, the exponential vectorised), then the drag
-        let rho: [f64; B] = density_lanes(std::array::from_fn(|i| rn[i] - R_EARTH));
+        let mut h = [0.0; B];
+        for i in 0..B {
+            h[i] = rn[i] - R_EARTH;
+        }
+        let rho = density_lanes(h);
         for i in 0..B {
             let v0 = x[3][i] + OMEGA_EARTH * x[1][i];
             let v1 = x[4][i] - OMEGA_EARTH * x[0][i];
@@ -260,7 +294,13 @@ fn derivative_lanes<const B: usize>(
 /// `x + k * h`, lane by lane.
 #[inline(always)]
 fn axpy_lanes<const B: usize>(x: &OrbitLanes<B>, k: &OrbitLanes<B>, h: f64) -> OrbitLanes<B> {
-    std::array::from_fn(|j| std::array::from_fn(|i| x[j][i] + k[j][i] * h))
+    let mut y = [[0.0; B]; 6];
+    for j in 0..6 {
+        for i in 0..B {
+            y[j][i] = x[j][i] + k[j][i] * h;
+        }
+    }
+    y
 }
 
 /// [`rk4_step`] of every lane of `x`.
@@ -276,11 +316,13 @@ pub fn rk4_step_lanes<const B: usize>(
     let k3 = derivative_lanes(&axpy_lanes(x, &k2, 0.5 * h), b, forces);
     let k4 = derivative_lanes(&axpy_lanes(x, &k3, h), b, forces);
     let sixth = h / 6.0;
-    std::array::from_fn(|j| {
-        std::array::from_fn(|i| {
-            x[j][i] + (k1[j][i] + (k2[j][i] + k3[j][i]) * 2.0 + k4[j][i]) * sixth
-        })
-    })
+    let mut y = [[0.0; B]; 6];
+    for j in 0..6 {
+        for i in 0..B {
+            y[j][i] = x[j][i] + (k1[j][i] + (k2[j][i] + k3[j][i]) * 2.0 + k4[j][i]) * sixth;
+        }
+    }
+    y
 }
 
 /// [`propagate`] of every lane of `x`.
