@@ -1,6 +1,7 @@
 //! The statistical models of a tune: success in time against `ln w` (logistic regression on a
-//! polynomial, its degree chosen by a likelihood-ratio criterion) and base reward against `ln w`
-//! (least squares on a polynomial of degree 0 to 2), with intervals at any weight.
+//! polynomial, or a logistic between a fitted floor and ceiling, chosen by a likelihood-ratio
+//! criterion) and base reward against `ln w` (least squares on a polynomial of degree 0 to 2),
+//! with intervals at any weight.
 
 use serde::{Deserialize, Serialize};
 
@@ -167,15 +168,20 @@ pub(crate) struct Binomial {
     pub hits: usize,
 }
 
-/// The logistic model of success in time: `P(success | w) = sigmoid(sum_j beta_j x^j)` with
-/// `x` the standardised `ln w` (`-1` at the smallest weight of the range, `1` at the largest).
+/// The model of success in time: `P(success | w) = floor + (ceiling - floor) sigmoid(sum_j
+/// beta_j x^j)` with `x` the standardised `ln w` (`-1` at the smallest weight of the range, `1` at
+/// the largest). The plain logistic has `floor = 0` and `ceiling = 1`; the asymptote model
+/// (degree 1) fits a floor and a ceiling too, for a success that is flat at both ends of the
+/// range away from 0 and 1 (as with the entropy reward: a floor without the hypothesis reward's
+/// help, a plateau below 1), which no polynomial under a plain logistic follows.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SuccessModel {
     /// The polynomial degree in `ln w` (1: monotone by construction).
     pub degree: usize,
     /// The coefficients `beta_0 ..= beta_degree` on the standardised axis.
     pub coefficients: Vec<f64>,
-    /// Their covariance (the inverse of the penalised information), by rows.
+    /// The covariance (the inverse of the penalised information) of the coefficients, then of
+    /// the floor and the ceiling where they are fitted, by rows.
     pub covariance: Vec<Vec<f64>>,
     /// The model's deviance against the per-weight rates (small: the model explains the rates).
     pub deviance: f64,
@@ -183,14 +189,64 @@ pub struct SuccessModel {
     pub monotone: bool,
     /// `increasing`, `decreasing` or `non-monotone`, over the weight range.
     pub shape: String,
+    /// The success the curve tends to where the polynomial goes to minus infinity (0: plain
+    /// logistic).
+    #[serde(default)]
+    pub floor: f64,
+    /// The success the curve tends to where the polynomial goes to plus infinity (1: plain
+    /// logistic).
+    #[serde(default = "one")]
+    pub ceiling: f64,
+    /// Whether the floor was fitted (inside (0, 1); its variance is in `covariance`).
+    #[serde(default)]
+    pub fitted_floor: bool,
+    /// Whether the ceiling was fitted (inside (0, 1); its variance is in `covariance`).
+    #[serde(default)]
+    pub fitted_ceiling: bool,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// The success `floor + (ceiling - floor) sigmoid(eta)` and `1 -` it, each computed without
+/// cancellation.
+fn scaled(eta: f64, floor: f64, ceiling: f64) -> (f64, f64) {
+    let span = ceiling - floor;
+    (
+        floor + span * sigmoid(eta),
+        (1.0 - ceiling) + span * sigmoid(-eta),
+    )
 }
 
 impl SuccessModel {
-    /// The linear predictor and its standard error at standardised `x`.
+    /// Whether the model has a fitted floor or ceiling (else it is the plain logistic).
+    pub fn has_asymptotes(&self) -> bool {
+        self.fitted_floor || self.fitted_ceiling
+    }
+
+    /// The log-odds of the success and its standard error at standardised `x` (for the plain
+    /// logistic, the polynomial itself; with asymptotes, by the delta method through the
+    /// coefficients, the floor and the ceiling).
     pub(crate) fn eta(&self, x: f64) -> (f64, f64) {
         let phi = basis(x, self.degree);
-        let se = quad_form(&self.covariance, &phi).max(0.0).sqrt();
-        (dot(&self.coefficients, &phi), se)
+        let poly = dot(&self.coefficients, &phi);
+        if !self.has_asymptotes() {
+            let se = quad_form(&self.covariance, &phi).max(0.0).sqrt();
+            return (poly, se);
+        }
+        let (p, q) = scaled(poly, self.floor, self.ceiling);
+        let (p, q) = (p.max(1e-12), q.max(1e-12));
+        let g = asymptote_gradient(
+            &phi,
+            poly,
+            self.floor,
+            self.ceiling,
+            self.fitted_floor,
+            self.fitted_ceiling,
+        );
+        let se_p = quad_form(&self.covariance, &g).max(0.0).sqrt();
+        ((p / q).ln(), se_p / (p * q))
     }
 
     /// The fitted success at standardised `x`, with the interval `sigmoid(eta -/+ z se)`.
@@ -204,7 +260,7 @@ impl SuccessModel {
     }
 
     /// The model's probability that the success at `x` reaches `target` (the normal
-    /// approximation of the linear predictor).
+    /// approximation of the log-odds).
     pub(crate) fn p_reaches(&self, x: f64, target: f64) -> f64 {
         let (eta, se) = self.eta(x);
         let d = eta - logit(target);
@@ -218,22 +274,31 @@ impl SuccessModel {
     }
 
     /// Fits every degree from 1 to `max_degree` that the data can carry (at least one more
-    /// distinct weight than coefficients) and keeps the one of least deviance plus
-    /// [`DEGREE_PENALTY`] per coefficient; `grid_x` is where monotonicity is checked.
+    /// distinct weight than coefficients), and the asymptote model (degree 1 with a fitted floor
+    /// and ceiling, [`fit_asymptotes`]), and keeps the one of least deviance plus
+    /// [`DEGREE_PENALTY`] per parameter (a likelihood-ratio test at about 5 % per extra
+    /// parameter, as the Akaike criterion with its penalty raised from 2 to 3.84); `grid_x` is
+    /// where monotonicity is checked.
     pub(crate) fn fit(data: &[Binomial], max_degree: usize, grid_x: &[f64]) -> Option<Self> {
         let distinct = data.iter().filter(|b| b.runs > 0).count();
         let mut best: Option<(f64, Self)> = None;
+        let mut consider = |m: Self| {
+            let params = m.coefficients.len() + m.fitted_floor as usize + m.fitted_ceiling as usize;
+            let score = m.deviance + DEGREE_PENALTY * params as f64;
+            if best.as_ref().is_none_or(|(s, _)| score < *s - 1e-12) {
+                best = Some((score, m));
+            }
+        };
         for degree in 1..=max_degree {
             if distinct < degree + 2 && degree > 1 {
                 break;
             }
-            let Some(m) = fit_logistic(data, degree) else {
-                continue;
-            };
-            let score = m.deviance + DEGREE_PENALTY * (degree + 1) as f64;
-            if best.as_ref().is_none_or(|(s, _)| score < *s - 1e-12) {
-                best = Some((score, m));
+            if let Some(m) = fit_logistic(data, degree) {
+                consider(m);
             }
+        }
+        if let Some(m) = fit_asymptotes(data) {
+            consider(m);
         }
         best.map(|(_, mut m)| {
             let ps: Vec<f64> = grid_x.iter().map(|x| m.eta(*x).0).collect();
@@ -251,6 +316,199 @@ impl SuccessModel {
             m
         })
     }
+}
+
+/// The derivative of `floor + (ceiling - floor) sigmoid(poly)` with respect to the coefficients
+/// (`phi` the basis at the point), then the floor and the ceiling where they are fitted.
+fn asymptote_gradient(
+    phi: &[f64],
+    poly: f64,
+    floor: f64,
+    ceiling: f64,
+    fitted_floor: bool,
+    fitted_ceiling: bool,
+) -> Vec<f64> {
+    let (s, r) = (sigmoid(poly), sigmoid(-poly));
+    let d = (ceiling - floor) * s * r;
+    let mut g: Vec<f64> = phi.iter().map(|p| d * p).collect();
+    if fitted_floor {
+        g.push(r);
+    }
+    if fitted_ceiling {
+        g.push(s);
+    }
+    g
+}
+
+/// The floor and ceiling the asymptote model is profiled over: a coarse grid of this step, then a
+/// fine one of [`ASYMPTOTE_FINE`] about the best coarse pair.
+const ASYMPTOTE_COARSE: f64 = 0.1;
+/// The fine step of the profile over the floor and the ceiling.
+const ASYMPTOTE_FINE: f64 = 0.02;
+/// The least gap between ceiling and floor (a narrower band is a flat success, the plain
+/// logistic's degree 1 with a small slope).
+const ASYMPTOTE_GAP: f64 = 0.1;
+
+/// The penalised log-likelihood of a degree-1 logistic between `floor` and `ceiling`, maximised
+/// over its two coefficients by Fisher scoring with step halving from `start`; `None` if it does
+/// not converge.
+fn fit_between(
+    data: &[Binomial],
+    floor: f64,
+    ceiling: f64,
+    start: [f64; 2],
+) -> Option<([f64; 2], f64)> {
+    let objective = |b: [f64; 2]| -> f64 {
+        let ll: f64 = data
+            .iter()
+            .map(|d| {
+                let (p, q) = scaled(b[0] + b[1] * d.x, floor, ceiling);
+                let (y, n) = (d.hits as f64, d.runs as f64);
+                let term = |k: f64, v: f64| if k > 0.0 { k * v.max(1e-300).ln() } else { 0.0 };
+                term(y, p) + term(n - y, q)
+            })
+            .sum();
+        ll - 0.5 * RIDGE * (b[0] * b[0] + b[1] * b[1])
+    };
+    let mut beta = start;
+    let mut value = objective(beta);
+    for _ in 0..100 {
+        let (mut g, mut h) = ([-RIDGE * beta[0], -RIDGE * beta[1]], [RIDGE, 0.0, RIDGE]);
+        for d in data {
+            let eta = beta[0] + beta[1] * d.x;
+            let (p, q) = scaled(eta, floor, ceiling);
+            let (p, q) = (p.max(1e-300), q.max(1e-300));
+            let dp = (ceiling - floor) * sigmoid(eta) * sigmoid(-eta);
+            let (y, n) = (d.hits as f64, d.runs as f64);
+            let r = (y - n * p) / (p * q) * dp;
+            let w = n * dp * dp / (p * q);
+            g[0] += r;
+            g[1] += r * d.x;
+            h[0] += w;
+            h[1] += w * d.x;
+            h[2] += w * d.x * d.x;
+        }
+        let det = h[0] * h[2] - h[1] * h[1];
+        if !(det > 0.0) {
+            return None;
+        }
+        let step = [
+            (h[2] * g[0] - h[1] * g[1]) / det,
+            (h[0] * g[1] - h[1] * g[0]) / det,
+        ];
+        let mut t = 1.0;
+        loop {
+            let next = [beta[0] + t * step[0], beta[1] + t * step[1]];
+            let v = objective(next);
+            if v.is_finite() && v >= value - 1e-12 {
+                let gain = v - value;
+                beta = next;
+                value = v;
+                if gain < 1e-10 {
+                    return Some((beta, value));
+                }
+                break;
+            }
+            t *= 0.5;
+            if t < 1e-10 {
+                return Some((beta, value));
+            }
+        }
+    }
+    None
+}
+
+/// The asymptote model: a degree-1 logistic between a floor and a ceiling, fitted by maximum
+/// likelihood, the pair profiled over a grid (steps [`ASYMPTOTE_COARSE`] then
+/// [`ASYMPTOTE_FINE`], floor from 0, ceiling up to 1, at least [`ASYMPTOTE_GAP`] apart). A
+/// floor of 0 or a ceiling of 1 is not a fitted parameter (at 0 and 1 the model is the plain
+/// logistic); the covariance is the inverse of the penalised information of the coefficients and
+/// the fitted ends. `None` when the data cannot carry it (fewer than five weights tried, or a
+/// singular information).
+fn fit_asymptotes(data: &[Binomial]) -> Option<SuccessModel> {
+    if data.iter().filter(|b| b.runs > 0).count() < 5 {
+        return None;
+    }
+    let mut best: Option<(f64, f64, f64, [f64; 2])> = None;
+    let mut start = [0.0, 0.0];
+    let mut search =
+        |floors: &[f64], ceilings: &[f64], best: &mut Option<(f64, f64, f64, [f64; 2])>| {
+            for &lo in floors {
+                for &hi in ceilings {
+                    if hi - lo < ASYMPTOTE_GAP - 1e-9 || lo < 0.0 || hi > 1.0 {
+                        continue;
+                    }
+                    if let Some((b, v)) = fit_between(data, lo, hi, start) {
+                        start = b;
+                        if best.is_none_or(|(bv, ..)| v > bv + 1e-12) {
+                            *best = Some((v, lo, hi, b));
+                        }
+                    }
+                }
+            }
+        };
+    let steps = |from: f64, to: f64, step: f64| -> Vec<f64> {
+        let n = ((to - from) / step).round() as i64;
+        (0..=n)
+            .map(|i| ((from + step * i as f64) * 1e6).round() / 1e6)
+            .filter(|v| (0.0..=1.0).contains(v))
+            .collect()
+    };
+    let coarse = steps(0.0, 1.0, ASYMPTOTE_COARSE);
+    search(&coarse, &coarse, &mut best);
+    let (_, lo, hi, _) = best?;
+    let half = ASYMPTOTE_COARSE - ASYMPTOTE_FINE;
+    search(
+        &steps(lo - half, lo + half, ASYMPTOTE_FINE),
+        &steps(hi - half, hi + half, ASYMPTOTE_FINE),
+        &mut best,
+    );
+    let (_, floor, ceiling, beta) = best?;
+    let (fitted_floor, fitted_ceiling) = (floor > 0.0, ceiling < 1.0);
+    let k = 2 + fitted_floor as usize + fitted_ceiling as usize;
+    let mut info = vec![vec![0.0; k]; k];
+    info[0][0] = RIDGE;
+    info[1][1] = RIDGE;
+    let mut deviance = 0.0;
+    for d in data.iter().filter(|b| b.runs > 0) {
+        let phi = [1.0, d.x];
+        let poly = beta[0] + beta[1] * d.x;
+        let (p, q) = scaled(poly, floor, ceiling);
+        let (p, q) = (p.max(1e-300), q.max(1e-300));
+        let g = asymptote_gradient(&phi, poly, floor, ceiling, fitted_floor, fitted_ceiling);
+        let n = d.runs as f64;
+        for i in 0..k {
+            for j in 0..k {
+                info[i][j] += n * g[i] * g[j] / (p * q);
+            }
+        }
+        deviance += binomial_deviance(d.hits as f64, n, p);
+    }
+    Some(SuccessModel {
+        degree: 1,
+        coefficients: beta.to_vec(),
+        covariance: invert(&info)?,
+        deviance,
+        monotone: true,
+        shape: String::new(),
+        floor,
+        ceiling,
+        fitted_floor,
+        fitted_ceiling,
+    })
+}
+
+/// The deviance of `y` successes in `n` runs against success probability `p`.
+fn binomial_deviance(y: f64, n: f64, p: f64) -> f64 {
+    let p = p.clamp(1e-300, 1.0 - 1e-16);
+    let term = |obs: f64, fit: f64| {
+        if obs > 0.0 {
+            obs * (obs / fit).ln()
+        } else {
+            0.0
+        }
+    };
+    2.0 * (term(y, n * p) + term(n - y, n * (1.0 - p)))
 }
 
 /// The penalised maximum-likelihood logistic fit of one degree by Newton's method with step
@@ -331,16 +589,8 @@ fn fit_logistic(data: &[Binomial], degree: usize) -> Option<SuccessModel> {
         .iter()
         .filter(|b| b.runs > 0)
         .map(|b| {
-            let p = sigmoid(dot(&beta, &basis(b.x, degree))).clamp(1e-300, 1.0 - 1e-16);
-            let (n, y) = (b.runs as f64, b.hits as f64);
-            let term = |obs: f64, fit: f64| {
-                if obs > 0.0 {
-                    obs * (obs / fit).ln()
-                } else {
-                    0.0
-                }
-            };
-            2.0 * (term(y, n * p) + term(n - y, n * (1.0 - p)))
+            let p = sigmoid(dot(&beta, &basis(b.x, degree)));
+            binomial_deviance(b.hits as f64, b.runs as f64, p)
         })
         .sum();
     Some(SuccessModel {
@@ -350,6 +600,10 @@ fn fit_logistic(data: &[Binomial], degree: usize) -> Option<SuccessModel> {
         deviance,
         monotone: degree == 1,
         shape: String::new(),
+        floor: 0.0,
+        ceiling: 1.0,
+        fitted_floor: false,
+        fitted_ceiling: false,
     })
 }
 

@@ -247,10 +247,18 @@ impl Fit {
             .max_by(|&a, &b| self.base(a).total_cmp(&self.base(b)).then(b.cmp(&a)))
     }
 
-    /// The grid point of highest fitted success (ties: the smaller weight).
+    /// The grid point of highest fitted success (ties: the larger margin over the target, then
+    /// the smaller weight). Not the largest margin alone: where the fit is imprecise (a point
+    /// far below a fitted ceiling, with wide intervals on the log-odds scale) the margin can be
+    /// largest at a weight whose fitted success is near 0.
     fn most_successful(&self) -> usize {
+        let p = |i: usize| self.curve[i].success.estimate;
         (0..self.curve.len())
-            .max_by(|&a, &b| self.margin[a].total_cmp(&self.margin[b]).then(b.cmp(&a)))
+            .max_by(|&a, &b| {
+                p(a).total_cmp(&p(b))
+                    .then(self.margin[a].total_cmp(&self.margin[b]))
+                    .then(b.cmp(&a))
+            })
             .unwrap_or(0)
     }
 
