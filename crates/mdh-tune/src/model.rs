@@ -279,28 +279,45 @@ impl SuccessModel {
     /// [`DEGREE_PENALTY`] per parameter (a likelihood-ratio test at about 5 % per extra
     /// parameter, as the Akaike criterion with its penalty raised from 2 to 3.84); `grid_x` is
     /// where monotonicity is checked.
-    pub(crate) fn fit(data: &[Binomial], max_degree: usize, grid_x: &[f64]) -> Option<Self> {
+    pub(crate) fn fit(
+        data: &[Binomial],
+        max_degree: usize,
+        grid_x: &[f64],
+    ) -> Option<(Self, Option<Self>)> {
         let distinct = data.iter().filter(|b| b.runs > 0).count();
-        let mut best: Option<(f64, Self)> = None;
-        let mut consider = |m: Self| {
-            let params = m.coefficients.len() + m.fitted_floor as usize + m.fitted_ceiling as usize;
-            let score = m.deviance + DEGREE_PENALTY * params as f64;
-            if best.as_ref().is_none_or(|(s, _)| score < *s - 1e-12) {
-                best = Some((score, m));
-            }
+        let score = |m: &Self| {
+            // Both ends inside (0, 1): the four-parameter logistic, its ends not penalised; one
+            // end on its bound: that end is absent and the other is one more parameter.
+            let ends = usize::from(m.fitted_floor != m.fitted_ceiling);
+            m.deviance + DEGREE_PENALTY * (m.coefficients.len() + ends) as f64
         };
+        let mut plain: Option<(f64, Self)> = None;
         for degree in 1..=max_degree {
             if distinct < degree + 2 && degree > 1 {
                 break;
             }
             if let Some(m) = fit_logistic(data, degree) {
-                consider(m);
+                let sc = score(&m);
+                if plain.as_ref().is_none_or(|(s, _)| sc < *s - 1e-12) {
+                    plain = Some((sc, m));
+                }
             }
         }
-        if let Some(m) = fit_asymptotes(data) {
-            consider(m);
-        }
-        best.map(|(_, mut m)| {
+        let a = fit_asymptotes(data).map(|m| (score(&m), m));
+        let (best, other) = match (plain, a) {
+            (Some(p), Some(a)) => {
+                if a.0 < p.0 - 1e-12 {
+                    (a, Some(p.1))
+                } else {
+                    (p, Some(a.1))
+                }
+            }
+            (Some(p), None) => (p, None),
+            (None, Some(a)) => (a, None),
+            (None, None) => return None,
+        };
+        let best = Some(best);
+        let check = |mut m: Self| {
             let ps: Vec<f64> = grid_x.iter().map(|x| m.eta(*x).0).collect();
             let tol = 1e-9;
             let up = ps.windows(2).all(|w| w[1] >= w[0] - tol);
@@ -314,7 +331,10 @@ impl SuccessModel {
             }
             .to_string();
             m
-        })
+        };
+        let (_, chosen) = best?;
+        let alternative = other.map(check);
+        Some((check(chosen), alternative))
     }
 }
 
@@ -723,7 +743,7 @@ mod tests {
             })
             .collect();
         let grid: Vec<f64> = (0..9).map(|i| -1.0 + 0.25 * i as f64).collect();
-        let m = SuccessModel::fit(&data, 3, &grid).unwrap();
+        let m = SuccessModel::fit(&data, 3, &grid).unwrap().0;
         assert_eq!(m.degree, 1);
         assert!((m.coefficients[0] - 0.5).abs() < 0.01, "{m:?}");
         assert!((m.coefficients[1] - 2.0).abs() < 0.01, "{m:?}");
@@ -744,7 +764,7 @@ mod tests {
             })
             .collect();
         let grid: Vec<f64> = (0..9).map(|i| -1.0 + 0.25 * i as f64).collect();
-        let m = SuccessModel::fit(&data, 3, &grid).unwrap();
+        let m = SuccessModel::fit(&data, 3, &grid).unwrap().0;
         assert!(
             m.degree >= 2 && !m.monotone && m.shape == "non-monotone",
             "{m:?}"
@@ -771,7 +791,7 @@ mod tests {
                 hits: 8,
             },
         ];
-        let m = SuccessModel::fit(&data, 3, &[-1.0, 0.0, 1.0]).unwrap();
+        let m = SuccessModel::fit(&data, 3, &[-1.0, 0.0, 1.0]).unwrap().0;
         assert!(m.coefficients.iter().all(|c| c.is_finite()));
         assert!(m.at(1.0, 1.645).estimate > 0.9 && m.at(-1.0, 1.645).estimate < 0.1);
     }

@@ -89,6 +89,10 @@ struct Fit {
     /// `(eta - logit(target)) / se` per grid point: how many standard errors the point's fitted
     /// success is above the target.
     margin: Vec<f64>,
+    /// Per grid point, the larger of [`Fit::margin`] and the margin by the asymptote model (a
+    /// logistic between a fitted floor and ceiling, when it is not the selected model): a weight
+    /// is closed to further runs only when neither model gives it a chance.
+    open_margin: Vec<f64>,
     /// Per grid point, `(runs, successes)` at it and at its two grid neighbours.
     nearby: Vec<(usize, usize)>,
     /// The grid on the standardised axis.
@@ -122,7 +126,7 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
         .zip(&grid_x)
         .flat_map(|(o, x)| o.iter().map(move |r| (*x, r.base_reward)))
         .collect();
-    let success = SuccessModel::fit(&data, s.max_degree, &grid_x)?;
+    let (success, alternative) = SuccessModel::fit(&data, s.max_degree, &grid_x)?;
     let base = BaseModel::fit(&points)?;
     let lt = crate::model::logit(s.target);
     let curve = runs
@@ -136,18 +140,29 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
             feasible: false,
         })
         .collect();
-    let margin = grid_x
-        .iter()
-        .map(|x| {
-            let (eta, se) = success.eta(*x);
-            let d = eta - lt;
-            if se > 0.0 {
-                d / se
-            } else {
-                d.signum() * f64::INFINITY
-            }
-        })
-        .collect();
+    let margin_of = |m: &SuccessModel| -> Vec<f64> {
+        grid_x
+            .iter()
+            .map(|x| {
+                let (eta, se) = m.eta(*x);
+                let d = eta - lt;
+                if se > 0.0 {
+                    d / se
+                } else {
+                    d.signum() * f64::INFINITY
+                }
+            })
+            .collect()
+    };
+    let margin = margin_of(&success);
+    let open_margin = match alternative {
+        Some(a) => margin
+            .iter()
+            .zip(margin_of(&a))
+            .map(|(m, a)| m.max(a))
+            .collect(),
+        None => margin.clone(),
+    };
     let nearby = (0..counts.len())
         .map(|i| {
             counts[i.saturating_sub(1)..(i + 2).min(counts.len())]
@@ -160,6 +175,7 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
         base,
         curve,
         margin,
+        open_margin,
         nearby,
         x: grid_x,
     };
@@ -289,7 +305,7 @@ impl Fit {
             .filter(|&i| {
                 candidate.is_none_or(|c| self.base(i) > self.base(c))
                     && !self.curve[i].feasible
-                    && self.margin[i] > -s.z
+                    && self.open_margin[i] > -s.z
                     && !self.ruled_out_nearby(i, s)
             })
             .map(|i| (i, value(i)))

@@ -42,7 +42,15 @@ fn sweep(
         let k = tune("resolution_time", settings, &mut e).unwrap();
         assert!(k.runs_used <= settings.budget && e.evaluations == k.runs_used);
         errs.push((chosen(&k) / optimum).ln());
-        shapes.push(k.success_model.shape.clone());
+        shapes.push(format!(
+            "{}{}",
+            k.success_model.shape,
+            if k.success_model.has_asymptotes() {
+                "+a"
+            } else {
+                ""
+            }
+        ));
     }
     (errs, shapes)
 }
@@ -302,11 +310,19 @@ fn floor_and_plateau_success_known_optimum_within_tolerance() {
         100.0 * within(&errs, TOLERANCE),
         100.0 * within(&errs, 3f64.ln()),
         summary(&errs),
-        errs.iter().map(|e| (opt * e.exp() * 100.0).round() / 100.0).collect::<Vec<_>>()
+        errs.iter()
+            .map(|e| (opt * e.exp() * 100.0).round() / 100.0)
+            .collect::<Vec<_>>()
     );
-    let _ = shapes;
+    eprintln!(
+        "asymptotes in {} %",
+        shapes.iter().filter(|s| s.ends_with("+a")).count()
+    );
 }
 
 fn env_f(k: &str, d: f64) -> f64 {
-    std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d)
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
 }
