@@ -42,15 +42,7 @@ fn sweep(
         let k = tune("resolution_time", settings, &mut e).unwrap();
         assert!(k.runs_used <= settings.budget && e.evaluations == k.runs_used);
         errs.push((chosen(&k) / optimum).ln());
-        shapes.push(format!(
-            "{}{}",
-            k.success_model.shape,
-            if k.success_model.has_asymptotes() {
-                "+a"
-            } else {
-                ""
-            }
-        ));
+        shapes.push(k.success_model.shape.clone());
     }
     (errs, shapes)
 }
@@ -285,44 +277,32 @@ fn a_flat_noisy_success_takes_the_cheapest_supported_weight() {
     assert!(met >= 80, "{met}");
 }
 
-/// A success curve with a floor and a plateau, as the entropy reward's (a floor near 0.7 at
-/// small w, rising to a plateau 0.92 below 1 over a factor of a few in w):
-/// `0.7 + 0.22 sigmoid(3 ln(w / 5))`, 0.85 at `w* = 6.45`, with the base reward falling in w
-/// (`-2.2 ln w`, noise sd 1.5) on the SDA range [1, 300]. What is checked over 100 seeds with the
-/// default settings: the chosen w is within a factor 2 of w* in at least 90 % of seeds.
+/// A success curve with a floor and a plateau, as the entropy reward's: a floor of 0.6 at small w
+/// (the success without the hypothesis reward's help), rising over a factor of about 3 in w to a
+/// plateau of 0.92 below 1 that lasts to the end of the range: `0.6 + 0.32 sigmoid(6 ln(w / 6))`,
+/// 0.85 at `w* = 7.42`, with the base reward falling in w (`-2.2 ln w`, noise sd 4) on the SDA
+/// range [1, 300]. A plain logistic in a polynomial of `ln w` goes to 0 and 1 at the ends of the
+/// range, so it bends the step into a slope and puts the weights just above the step below the
+/// target. What is checked over 100 seeds with the default settings: the chosen w is within a
+/// factor 2 of w* in at least 90 % of seeds (measured 90 %; 85 % with the plain logistic alone),
+/// and within a factor 1.5 in at least 80 % (measured 85 %; 77 % with the plain logistic alone).
 #[test]
 fn floor_and_plateau_success_known_optimum_within_tolerance() {
     let s = TuneSettings::new(0.85, 1.0, 300.0);
-    let (lo, hi, mid, slope) = (
-        env_f("LO", 0.7),
-        env_f("HI", 0.92),
-        env_f("MID", 5.0),
-        env_f("SLOPE", 3.0),
-    );
-    let p = move |w: f64| lo + (hi - lo) * sigmoid(slope * (w / mid).ln());
+    let p = |w: f64| 0.6 + 0.32 * sigmoid(6.0 * (w / 6.0).ln());
     let base = |w: f64| -2.2 * w.ln();
     let opt = threshold(&p, 0.85, 1.0, 300.0);
-    let (errs, shapes) = sweep(p, base, &s, opt, 100);
-    let met = errs.iter().filter(|e| p(opt * e.exp()) >= 0.80).count();
+    assert!((opt - 7.42).abs() < 0.01 && p(1.0) < 0.601 && p(300.0) > 0.919);
+    let (errs, _) = sweep(p, base, &s, opt, 100);
+    let (rate, rate15) = (within(&errs, 2f64.ln()), within(&errs, TOLERANCE));
     eprintln!(
-        "floor: w* = {opt:.2}; within a factor 2 in {:.0} %, 1.5 in {:.0} %, 3 in {:.0} %; true success >= 0.80 in {met} %; {}; {:?}",
-        100.0 * within(&errs, 2f64.ln()),
-        100.0 * within(&errs, TOLERANCE),
-        100.0 * within(&errs, 3f64.ln()),
-        summary(&errs),
-        errs.iter()
-            .map(|e| (opt * e.exp() * 100.0).round() / 100.0)
-            .collect::<Vec<_>>()
+        "floor and plateau: w* = {opt:.2}; within a factor 2 in {:.0} % of seeds, 1.5 in {:.0} %; \
+         true success >= 0.80 at the chosen w in {} %; {}",
+        100.0 * rate,
+        100.0 * rate15,
+        errs.iter().filter(|e| p(opt * e.exp()) >= 0.80).count(),
+        summary(&errs)
     );
-    eprintln!(
-        "asymptotes in {} %",
-        shapes.iter().filter(|s| s.ends_with("+a")).count()
-    );
-}
-
-fn env_f(k: &str, d: f64) -> f64 {
-    std::env::var(k)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(d)
+    assert!(rate >= 0.9, "{rate}");
+    assert!(rate15 >= 0.8, "{rate15}");
 }
