@@ -220,6 +220,19 @@ fn scaled(eta: f64, floor: f64, ceiling: f64) -> (f64, f64) {
 }
 
 impl SuccessModel {
+    /// The model in words, for the report: `logistic in a degree-2 polynomial of ln w`, or
+    /// `logistic in ln w between a floor 0.48 and a ceiling 0.84`.
+    pub fn describe(&self) -> String {
+        if self.has_asymptotes() {
+            format!(
+                "logistic in ln w between a floor {:.2} and a ceiling {:.2}",
+                self.floor, self.ceiling
+            )
+        } else {
+            format!("logistic in a degree-{} polynomial of ln w", self.degree)
+        }
+    }
+
     /// Whether the model has a fitted floor or ceiling (else it is the plain logistic).
     pub fn has_asymptotes(&self) -> bool {
         self.fitted_floor || self.fitted_ceiling
@@ -276,9 +289,16 @@ impl SuccessModel {
     /// Fits every degree from 1 to `max_degree` that the data can carry (at least one more
     /// distinct weight than coefficients), and the asymptote model (degree 1 with a fitted floor
     /// and ceiling, [`fit_asymptotes`]), and keeps the one of least deviance plus
-    /// [`DEGREE_PENALTY`] per parameter (a likelihood-ratio test at about 5 % per extra
-    /// parameter, as the Akaike criterion with its penalty raised from 2 to 3.84); `grid_x` is
-    /// where monotonicity is checked.
+    /// [`DEGREE_PENALTY`] per polynomial coefficient (a likelihood-ratio test at about 5 % per
+    /// extra degree). A floor and a ceiling both inside (0, 1) are not counted: a success curve
+    /// here is expected to have both (the success without the hypothesis reward is not 0, a
+    /// planner's rarely reaches 1), so the four-parameter logistic is preferred to the plain
+    /// logistic, its special case, whenever it fits better; the price of its two extra
+    /// parameters is paid in its covariance (wider intervals where the ends are uncertain). A
+    /// fit with only one end inside (0, 1) counts that end as one more parameter. `grid_x` is
+    /// where monotonicity is checked (of either model, never assumed). Returns the selected
+    /// model and the best of the other family (plain or with asymptotes), if any: the search
+    /// keeps a weight open to runs while either gives it a chance.
     pub(crate) fn fit(
         data: &[Binomial],
         max_degree: usize,
@@ -316,7 +336,6 @@ impl SuccessModel {
             (None, Some(a)) => (a, None),
             (None, None) => return None,
         };
-        let best = Some(best);
         let check = |mut m: Self| {
             let ps: Vec<f64> = grid_x.iter().map(|x| m.eta(*x).0).collect();
             let tol = 1e-9;
@@ -332,9 +351,7 @@ impl SuccessModel {
             .to_string();
             m
         };
-        let (_, chosen) = best?;
-        let alternative = other.map(check);
-        Some((check(chosen), alternative))
+        Some((check(best.1), other.map(check)))
     }
 }
 
@@ -409,7 +426,7 @@ fn fit_between(
             h[2] += w * d.x * d.x;
         }
         let det = h[0] * h[2] - h[1] * h[1];
-        if !(det > 0.0) {
+        if det.is_nan() || det <= 0.0 {
             return None;
         }
         let step = [

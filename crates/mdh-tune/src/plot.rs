@@ -265,7 +265,7 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
     };
     top.vertical(&mut svg, w, GREEN);
     bottom.vertical(&mut svg, w, GREEN);
-    let legend = [
+    let mut legend = vec![
         (
             format!(
                 "fit ({:.0} % band)",
@@ -284,6 +284,11 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
             GREEN,
         ),
     ];
+    let m = &k.success_model;
+    if m.has_asymptotes() {
+        let ends = format!("fit: floor {:.2}, ceiling {:.2}", m.floor, m.ceiling);
+        legend.insert(1, (ends, BLUE));
+    }
     let x = WIDTH - RIGHT + 12.0;
     for (i, (name, color)) in legend.iter().enumerate() {
         let y = top.top + 10.0 + 18.0 * i as f64;

@@ -291,13 +291,13 @@ impl TuneReport {
             let m = &k.success_model;
             let _ = write!(
                 s,
-                "\n## {}\n\nSuccess model: logistic in a degree-{} polynomial of ln w, {} over the \
+                "\n## {}\n\nSuccess model: {}, {} over the \
                  range (deviance {:.2} on {} weights). Base-reward model: degree-{} polynomial of \
                  ln w, residual sd {:.3}. Plot: `tune-{}.svg`.\n\n\
                  | w | runs | success in time | fit | base reward mean (SEM) | fit |\n\
                  |---|---|---|---|---|---|\n",
                 k.kind,
-                m.degree,
+                m.describe(),
                 m.shape,
                 m.deviance,
                 k.tried.len(),

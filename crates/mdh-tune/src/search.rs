@@ -280,8 +280,10 @@ impl Fit {
 
     /// Where the next batch goes, or `None` when the choice is decided. Open points are those
     /// that would beat the candidate (better fitted base reward; every point without a
-    /// candidate) and are not yet feasible but may be: the fit does not put them below the
-    /// target by `z` standard errors, and their nearby runs do not rule them out. The open point
+    /// candidate) and are not yet feasible but may be: neither success model (the selected one,
+    /// nor the best of the other family: the plain logistic or the one with a floor and a
+    /// ceiling) puts them below the target by `z` standard errors ([`Fit::open_margin`]), and
+    /// their nearby runs do not rule them out. The open point
     /// of highest value gets the batch: the probability that a batch makes it feasible
     /// ([`Fit::p_flip`]) times the fitted base reward it would gain over the candidate (without
     /// one, over the worst fitted base reward on the grid); ties, as when the base reward is
