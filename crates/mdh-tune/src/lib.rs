@@ -15,14 +15,17 @@
 //!
 //! * the success in time against `ln w` by a logistic regression on a polynomial in `ln w`
 //!   (degree 1, i.e. monotone, unless the data call for a higher degree by a likelihood-ratio
-//!   criterion: monotonicity is checked, never assumed; [`SuccessModel`]), and
+//!   criterion: monotonicity is checked, never assumed), or by a logistic in `ln w` between a
+//!   fitted floor and ceiling (a success that is flat at both ends away from 0 and 1, as the
+//!   entropy reward's), whichever fits better by that criterion ([`SuccessModel`]), and
 //! * the base reward against `ln w` by least squares on a polynomial of degree 0 to 2
 //!   ([`BaseModel`]),
 //!
 //! takes as the candidate the grid weight of best fitted base reward among the *feasible* ones:
 //! those with at least [`TuneSettings::support_runs`] runs at them or at a grid neighbour whose
 //! success, shrunk towards the fit, reaches the target (a weight is never chosen on the fit
-//! alone). It spends its next batch of runs on the cheaper weight, not yet ruled out, where a
+//! alone). It spends its next batch of runs on the cheaper weight, not yet ruled out (by both
+//! model families, the plain logistic and the one with a floor and a ceiling), where a
 //! batch is worth most (its probability of becoming feasible times the base reward it would
 //! gain), or on the candidate while it is uncertain. So a flat, noisy success curve about the
 //! target leads to the weight of best base reward among those whose runs support the target. It

@@ -767,6 +767,49 @@ mod tests {
         assert!(m.monotone && m.shape == "increasing");
     }
 
+    /// Exact rates of a logistic between a floor and a ceiling are recovered (to the profile's
+    /// step, 0.02), that model is selected over the plain logistic, and its intervals contain
+    /// the truth; the best plain polynomial (up to degree 3) fits the same rates worse.
+    #[test]
+    fn floor_and_ceiling_are_recovered() {
+        let truth = |x: f64| 0.3 + 0.6 * sigmoid(0.5 + 4.0 * x);
+        let data: Vec<Binomial> = (0..7)
+            .map(|i| {
+                let x = -1.0 + i as f64 / 3.0;
+                let runs = 20_000;
+                Binomial {
+                    x,
+                    runs,
+                    hits: (truth(x) * runs as f64).round() as usize,
+                }
+            })
+            .collect();
+        let grid: Vec<f64> = (0..13).map(|i| -1.0 + i as f64 / 6.0).collect();
+        let (m, other) = SuccessModel::fit(&data, 3, &grid).unwrap();
+        assert!(
+            m.has_asymptotes() && m.monotone && m.shape == "increasing",
+            "{m:?}"
+        );
+        assert!(
+            (m.floor - 0.3).abs() <= 0.021 && (m.ceiling - 0.9).abs() <= 0.021,
+            "{m:?}"
+        );
+        let plain = other.unwrap();
+        assert!(
+            !plain.has_asymptotes() && plain.deviance > m.deviance + 10.0,
+            "{plain:?} {m:?}"
+        );
+        for b in &data {
+            let i = m.at(b.x, 3.0);
+            assert!(
+                i.low <= truth(b.x) && truth(b.x) <= i.high,
+                "{i:?} at {}",
+                b.x
+            );
+            assert!((i.estimate - truth(b.x)).abs() < 0.01, "{i:?} at {}", b.x);
+        }
+    }
+
     /// A rise and fall is fitted with a higher degree and reported as non-monotone.
     #[test]
     fn a_bump_needs_a_higher_degree() {
