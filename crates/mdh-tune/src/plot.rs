@@ -285,9 +285,11 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
         ),
     ];
     let m = &k.success_model;
-    if m.has_asymptotes() {
-        let ends = format!("fit: floor {:.2}, ceiling {:.2}", m.floor, m.ceiling);
-        legend.insert(1, (ends, BLUE));
+    if m.fitted_ceiling {
+        legend.insert(1, (format!("fit ceiling {:.2}", m.ceiling), BLUE));
+    }
+    if m.fitted_floor {
+        legend.insert(1, (format!("fit floor {:.2}", m.floor), BLUE));
     }
     let x = WIDTH - RIGHT + 12.0;
     for (i, (name, color)) in legend.iter().enumerate() {
