@@ -225,8 +225,9 @@ fn validated_on_fresh_runs_and_against_the_paper_s_grid() {
 /// neighbour; (b) a weight is chosen in at least 90 % of seeds; (c) the chosen w's true base
 /// reward is at least that of the paper's way (20 runs at each of 25, 50, 100, 150, 200, 300,
 /// the cheapest whose observed success reaches the target) in at least 75 % of seeds (measured
-/// 78 %); (d) its true success is at least 0.80 in at least 80 % (measured 82 %: the price of
-/// cheap weights, as 0.85 is hard to tell from 0.80 by a few dozen runs). A tuner that chose the
+/// 83 %; 78 % with the plain logistic alone); (d) its true success is at least 0.80 in at least
+/// 80 % (measured 80 %, 82 % with the plain logistic alone: the price of cheap weights, as 0.85
+/// is hard to tell from 0.80 by a few dozen runs). A tuner that chose the
 /// fit's crossing without runs there fails (a) in 22 seeds, (b) with 89 % and (c) with 72 %.
 #[test]
 fn a_flat_noisy_success_takes_the_cheapest_supported_weight() {
