@@ -47,7 +47,7 @@
 //!         // Deterministic per (weight, run): a run's seed would come from t.point and t.run.
 //!         let u = ((t.run * 7919 + t.point * 104_729) % 1000) as f64 / 1000.0;
 //!         Ok(RunOutcome {
-//!             success_in_time: u < t.weight / (t.weight + 5.0),
+//!             success_in_time: u < t.weight / (t.weight + 2.0),
 //!             base_reward: 10.0 - t.weight.ln(),
 //!         })
 //!     }
