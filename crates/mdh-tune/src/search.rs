@@ -89,6 +89,10 @@ struct Fit {
     /// `(eta - logit(target)) / se` per grid point: how many standard errors the point's fitted
     /// success is above the target.
     margin: Vec<f64>,
+    /// Per grid point, the larger of [`Fit::margin`] and the margin by the asymptote model (a
+    /// logistic between a fitted floor and ceiling, when it is not the selected model): a weight
+    /// is closed to further runs only when neither model gives it a chance.
+    open_margin: Vec<f64>,
     /// Per grid point, `(runs, successes)` at it and at its two grid neighbours.
     nearby: Vec<(usize, usize)>,
     /// The grid on the standardised axis.
@@ -122,7 +126,7 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
         .zip(&grid_x)
         .flat_map(|(o, x)| o.iter().map(move |r| (*x, r.base_reward)))
         .collect();
-    let success = SuccessModel::fit(&data, s.max_degree, &grid_x)?;
+    let (success, alternative) = SuccessModel::fit(&data, s.max_degree, &grid_x)?;
     let base = BaseModel::fit(&points)?;
     let lt = crate::model::logit(s.target);
     let curve = runs
@@ -136,18 +140,29 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
             feasible: false,
         })
         .collect();
-    let margin = grid_x
-        .iter()
-        .map(|x| {
-            let (eta, se) = success.eta(*x);
-            let d = eta - lt;
-            if se > 0.0 {
-                d / se
-            } else {
-                d.signum() * f64::INFINITY
-            }
-        })
-        .collect();
+    let margin_of = |m: &SuccessModel| -> Vec<f64> {
+        grid_x
+            .iter()
+            .map(|x| {
+                let (eta, se) = m.eta(*x);
+                let d = eta - lt;
+                if se > 0.0 {
+                    d / se
+                } else {
+                    d.signum() * f64::INFINITY
+                }
+            })
+            .collect()
+    };
+    let margin = margin_of(&success);
+    let open_margin = match alternative {
+        Some(a) => margin
+            .iter()
+            .zip(margin_of(&a))
+            .map(|(m, a)| m.max(a))
+            .collect(),
+        None => margin.clone(),
+    };
     let nearby = (0..counts.len())
         .map(|i| {
             counts[i.saturating_sub(1)..(i + 2).min(counts.len())]
@@ -160,6 +175,7 @@ fn fit(runs: &Runs, axis: &Axis, s: &TuneSettings) -> Option<Fit> {
         base,
         curve,
         margin,
+        open_margin,
         nearby,
         x: grid_x,
     };
@@ -247,17 +263,27 @@ impl Fit {
             .max_by(|&a, &b| self.base(a).total_cmp(&self.base(b)).then(b.cmp(&a)))
     }
 
-    /// The grid point of highest fitted success (ties: the smaller weight).
+    /// The grid point of highest fitted success (ties: the larger margin over the target, then
+    /// the smaller weight). Not the largest margin alone: where the fit is imprecise (a point
+    /// far below a fitted ceiling, with wide intervals on the log-odds scale) the margin can be
+    /// largest at a weight whose fitted success is near 0.
     fn most_successful(&self) -> usize {
+        let p = |i: usize| self.curve[i].success.estimate;
         (0..self.curve.len())
-            .max_by(|&a, &b| self.margin[a].total_cmp(&self.margin[b]).then(b.cmp(&a)))
+            .max_by(|&a, &b| {
+                p(a).total_cmp(&p(b))
+                    .then(self.margin[a].total_cmp(&self.margin[b]))
+                    .then(b.cmp(&a))
+            })
             .unwrap_or(0)
     }
 
     /// Where the next batch goes, or `None` when the choice is decided. Open points are those
     /// that would beat the candidate (better fitted base reward; every point without a
-    /// candidate) and are not yet feasible but may be: the fit does not put them below the
-    /// target by `z` standard errors, and their nearby runs do not rule them out. The open point
+    /// candidate) and are not yet feasible but may be: neither success model (the selected one,
+    /// nor the best of the other family: the plain logistic or the one with a floor and a
+    /// ceiling) puts them below the target by `z` standard errors ([`Fit::open_margin`]), and
+    /// their nearby runs do not rule them out. The open point
     /// of highest value gets the batch: the probability that a batch makes it feasible
     /// ([`Fit::p_flip`]) times the fitted base reward it would gain over the candidate (without
     /// one, over the worst fitted base reward on the grid); ties, as when the base reward is
@@ -281,7 +307,7 @@ impl Fit {
             .filter(|&i| {
                 candidate.is_none_or(|c| self.base(i) > self.base(c))
                     && !self.curve[i].feasible
-                    && self.margin[i] > -s.z
+                    && self.open_margin[i] > -s.z
                     && !self.ruled_out_nearby(i, s)
             })
             .map(|i| (i, value(i)))

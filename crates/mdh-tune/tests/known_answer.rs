@@ -225,8 +225,9 @@ fn validated_on_fresh_runs_and_against_the_paper_s_grid() {
 /// neighbour; (b) a weight is chosen in at least 90 % of seeds; (c) the chosen w's true base
 /// reward is at least that of the paper's way (20 runs at each of 25, 50, 100, 150, 200, 300,
 /// the cheapest whose observed success reaches the target) in at least 75 % of seeds (measured
-/// 78 %); (d) its true success is at least 0.80 in at least 80 % (measured 82 %: the price of
-/// cheap weights, as 0.85 is hard to tell from 0.80 by a few dozen runs). A tuner that chose the
+/// 83 %; 78 % with the plain logistic alone); (d) its true success is at least 0.80 in at least
+/// 80 % (measured 80 %, 82 % with the plain logistic alone: the price of cheap weights, as 0.85
+/// is hard to tell from 0.80 by a few dozen runs). A tuner that chose the
 /// fit's crossing without runs there fails (a) in 22 seeds, (b) with 89 % and (c) with 72 %.
 #[test]
 fn a_flat_noisy_success_takes_the_cheapest_supported_weight() {
@@ -275,4 +276,34 @@ fn a_flat_noisy_success_takes_the_cheapest_supported_weight() {
     assert!(chosen_n >= 90, "{chosen_n}");
     assert!(not_worse >= 75, "{not_worse}");
     assert!(met >= 80, "{met}");
+}
+
+/// A success curve with a floor and a plateau, as the entropy reward's: a floor of 0.6 at small w
+/// (the success without the hypothesis reward's help), rising over a factor of about 3 in w to a
+/// plateau of 0.92 below 1 that lasts to the end of the range: `0.6 + 0.32 sigmoid(6 ln(w / 6))`,
+/// 0.85 at `w* = 7.42`, with the base reward falling in w (`-2.2 ln w`, noise sd 4) on the SDA
+/// range [1, 300]. A plain logistic in a polynomial of `ln w` goes to 0 and 1 at the ends of the
+/// range, so it bends the step into a slope and puts the weights just above the step below the
+/// target. What is checked over 100 seeds with the default settings: the chosen w is within a
+/// factor 2 of w* in at least 90 % of seeds (measured 90 %; 85 % with the plain logistic alone),
+/// and within a factor 1.5 in at least 80 % (measured 85 %; 77 % with the plain logistic alone).
+#[test]
+fn floor_and_plateau_success_known_optimum_within_tolerance() {
+    let s = TuneSettings::new(0.85, 1.0, 300.0);
+    let p = |w: f64| 0.6 + 0.32 * sigmoid(6.0 * (w / 6.0).ln());
+    let base = |w: f64| -2.2 * w.ln();
+    let opt = threshold(&p, 0.85, 1.0, 300.0);
+    assert!((opt - 7.42).abs() < 0.01 && p(1.0) < 0.601 && p(300.0) > 0.919);
+    let (errs, _) = sweep(p, base, &s, opt, 100);
+    let (rate, rate15) = (within(&errs, 2f64.ln()), within(&errs, TOLERANCE));
+    eprintln!(
+        "floor and plateau: w* = {opt:.2}; within a factor 2 in {:.0} % of seeds, 1.5 in {:.0} %; \
+         true success >= 0.80 at the chosen w in {} %; {}",
+        100.0 * rate,
+        100.0 * rate15,
+        errs.iter().filter(|e| p(opt * e.exp()) >= 0.80).count(),
+        summary(&errs)
+    );
+    assert!(rate >= 0.9, "{rate}");
+    assert!(rate15 >= 0.8, "{rate15}");
 }
