@@ -197,12 +197,6 @@ pub struct SuccessModel {
     /// logistic).
     #[serde(default = "one")]
     pub ceiling: f64,
-    /// Whether the floor was fitted (inside (0, 1); its variance is in `covariance`).
-    #[serde(default)]
-    pub fitted_floor: bool,
-    /// Whether the ceiling was fitted (inside (0, 1); its variance is in `covariance`).
-    #[serde(default)]
-    pub fitted_ceiling: bool,
 }
 
 fn one() -> f64 {
@@ -233,9 +227,19 @@ impl SuccessModel {
         }
     }
 
+    /// Whether the floor was fitted: above 0 (its variance is then in `covariance`).
+    pub fn fitted_floor(&self) -> bool {
+        self.floor > 0.0
+    }
+
+    /// Whether the ceiling was fitted: below 1 (its variance is then in `covariance`).
+    pub fn fitted_ceiling(&self) -> bool {
+        self.ceiling < 1.0
+    }
+
     /// Whether the model has a fitted floor or ceiling (else it is the plain logistic).
     pub fn has_asymptotes(&self) -> bool {
-        self.fitted_floor || self.fitted_ceiling
+        self.fitted_floor() || self.fitted_ceiling()
     }
 
     /// The log-odds of the success and its standard error at standardised `x` (for the plain
@@ -250,14 +254,7 @@ impl SuccessModel {
         }
         let (p, q) = scaled(poly, self.floor, self.ceiling);
         let (p, q) = (p.max(1e-12), q.max(1e-12));
-        let g = asymptote_gradient(
-            &phi,
-            poly,
-            self.floor,
-            self.ceiling,
-            self.fitted_floor,
-            self.fitted_ceiling,
-        );
+        let g = asymptote_gradient(&phi, poly, self.floor, self.ceiling);
         let se_p = quad_form(&self.covariance, &g).max(0.0).sqrt();
         ((p / q).ln(), se_p / (p * q))
     }
@@ -308,7 +305,7 @@ impl SuccessModel {
         let score = |m: &Self| {
             // Both ends inside (0, 1): the four-parameter logistic, its ends not penalised; one
             // end on its bound: that end is absent and the other is one more parameter.
-            let ends = usize::from(m.fitted_floor != m.fitted_ceiling);
+            let ends = usize::from(m.fitted_floor() != m.fitted_ceiling());
             m.deviance + DEGREE_PENALTY * (m.coefficients.len() + ends) as f64
         };
         let mut plain: Option<(f64, Self)> = None;
@@ -356,22 +353,16 @@ impl SuccessModel {
 }
 
 /// The derivative of `floor + (ceiling - floor) sigmoid(poly)` with respect to the coefficients
-/// (`phi` the basis at the point), then the floor and the ceiling where they are fitted.
-fn asymptote_gradient(
-    phi: &[f64],
-    poly: f64,
-    floor: f64,
-    ceiling: f64,
-    fitted_floor: bool,
-    fitted_ceiling: bool,
-) -> Vec<f64> {
+/// (`phi` the basis at the point), then the floor and the ceiling where they are fitted (a floor
+/// above 0, a ceiling below 1).
+fn asymptote_gradient(phi: &[f64], poly: f64, floor: f64, ceiling: f64) -> Vec<f64> {
     let (s, r) = (sigmoid(poly), sigmoid(-poly));
     let d = (ceiling - floor) * s * r;
     let mut g: Vec<f64> = phi.iter().map(|p| d * p).collect();
-    if fitted_floor {
+    if floor > 0.0 {
         g.push(r);
     }
-    if fitted_ceiling {
+    if ceiling < 1.0 {
         g.push(s);
     }
     g
@@ -501,8 +492,7 @@ fn fit_asymptotes(data: &[Binomial]) -> Option<SuccessModel> {
         &mut best,
     );
     let (_, floor, ceiling, beta) = best?;
-    let (fitted_floor, fitted_ceiling) = (floor > 0.0, ceiling < 1.0);
-    let k = 2 + fitted_floor as usize + fitted_ceiling as usize;
+    let k = 2 + usize::from(floor > 0.0) + usize::from(ceiling < 1.0);
     let mut info = vec![vec![0.0; k]; k];
     info[0][0] = RIDGE;
     info[1][1] = RIDGE;
@@ -512,7 +502,7 @@ fn fit_asymptotes(data: &[Binomial]) -> Option<SuccessModel> {
         let poly = beta[0] + beta[1] * d.x;
         let (p, q) = scaled(poly, floor, ceiling);
         let (p, q) = (p.max(1e-300), q.max(1e-300));
-        let g = asymptote_gradient(&phi, poly, floor, ceiling, fitted_floor, fitted_ceiling);
+        let g = asymptote_gradient(&phi, poly, floor, ceiling);
         let n = d.runs as f64;
         for i in 0..k {
             for j in 0..k {
@@ -530,8 +520,6 @@ fn fit_asymptotes(data: &[Binomial]) -> Option<SuccessModel> {
         shape: String::new(),
         floor,
         ceiling,
-        fitted_floor,
-        fitted_ceiling,
     })
 }
 
@@ -639,8 +627,6 @@ fn fit_logistic(data: &[Binomial], degree: usize) -> Option<SuccessModel> {
         shape: String::new(),
         floor: 0.0,
         ceiling: 1.0,
-        fitted_floor: false,
-        fitted_ceiling: false,
     })
 }
 

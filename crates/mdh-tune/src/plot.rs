@@ -285,10 +285,10 @@ pub fn tune_plot(title: &str, k: &KindTune) -> String {
         ),
     ];
     let m = &k.success_model;
-    if m.fitted_ceiling {
+    if m.fitted_ceiling() {
         legend.insert(1, (format!("fit ceiling {:.2}", m.ceiling), BLUE));
     }
-    if m.fitted_floor {
+    if m.fitted_floor() {
         legend.insert(1, (format!("fit floor {:.2}", m.floor), BLUE));
     }
     let x = WIDTH - RIGHT + 12.0;

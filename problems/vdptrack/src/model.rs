@@ -154,11 +154,17 @@ impl Beams {
     /// not branched on. The one expression the single and the batched likelihood evaluate.
     #[inline(always)]
     fn sum(&self, o: &VdpObservation, d: f64, active: usize) -> f64 {
-        let mut ll = self.ln_detect[usize::from(!o.detected)];
+        let mut ll = self.ln_detection(o);
         for (k, &r) in o.ranges.iter().enumerate() {
             ll += self.term(k == active, r, d);
         }
         ll
+    }
+
+    /// `ln P(detected | a)` or `ln P(missed | a)`, as `o` says: the first term of the sum.
+    #[inline(always)]
+    fn ln_detection(&self, o: &VdpObservation) -> f64 {
+        self.ln_detect[usize::from(!o.detected)]
     }
 
     /// Beam `k`'s term `ln N(r; d, sigma_k^2)` (`accurate`: beam `k` is the active one).
@@ -390,7 +396,7 @@ impl VdpTrack {
                 } else {
                     [BEAMS; B]
                 };
-                let mut ll = [beams.ln_detect[usize::from(!o.detected)]; B];
+                let mut ll = [beams.ln_detection(&o); B];
                 for (k, &r) in o.ranges.iter().enumerate() {
                     for ((ll, &d), &active) in ll.iter_mut().zip(&d).zip(&active) {
                         // Both terms, then the lane's one selected: no branch, so the lanes
