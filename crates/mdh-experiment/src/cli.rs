@@ -223,6 +223,13 @@ fn print_outcome(spec: &Spec, out: &Outcome, compare: Option<Compare>) {
     }
     if let Some(rows) = &out.summary {
         println!("{}", results::table(rows));
+        let paired = results::paired_differences(spec, &out.records);
+        if !paired.is_empty() {
+            println!(
+                "Paired on common seeds (later point minus earlier, run by run):\n\n{}",
+                results::paired_table(&paired)
+            );
+        }
         if compare == Some(Compare::Paper) {
             match spec.problem.reference() {
                 Some(r) => println!("Beside {}:\n\n{}", r.source, results::compare(r, rows)),

@@ -272,7 +272,8 @@ pub fn finalize(
     } else {
         store::missing_units(spec, records).len()
     };
-    let mut text = results::to_markdown(spec, &rows, missing);
+    let paired = results::paired_differences(spec, records);
+    let mut text = results::to_markdown(spec, &rows, &paired, missing);
     if tune {
         let _ = writeln!(
             text,

@@ -15,7 +15,7 @@ use mdh_core::{
 };
 use mdh_planner::{Dpw, FixedPlanner, FoRollout, MdhPomcpow, RandomPlanner};
 use mdh_sim::{
-    DecisionMetrics, EpisodeEnd, EpisodeSetup, Observer, SimError, Step, Unit, simulate, unit_seed,
+    DecisionMetrics, EpisodeEnd, EpisodeSetup, Observer, SimError, Step, Unit, simulate,
 };
 
 /// Labels and plan-change test of a problem for one episode (hypothesis 0's model at hand).
@@ -413,7 +413,7 @@ fn nth_action<P: Pomdp>(p: &P, i: usize) -> mdh_core::Result<P::Action> {
 
 /// Runs one unit of `spec` and returns its record.
 pub fn run_unit(spec: &Spec, unit: Unit) -> Result<RunRecord, ExperimentError> {
-    let seed = unit_seed(spec.seed, unit);
+    let seed = spec.unit_seed(unit);
     let setup = EpisodeSetup {
         seed,
         max_steps: spec.max_steps,

@@ -381,6 +381,12 @@ pub struct Config {
     /// Whether `runs.jsonl` holds each run's per-step trace (default true).
     #[serde(default = "yes")]
     pub record_trace: bool,
+    /// Whether run `r` of every sweep point has the same seed (default false: every point its
+    /// own seeds). Common seeds pair the points run by run, so `summary.md` gives the paired
+    /// differences between consecutive points of a reward kind. Left out of the JSON when false,
+    /// so the hash of a config without it is what it always was.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub common_seeds: bool,
 }
 
 fn yes() -> bool {
@@ -402,6 +408,7 @@ pub const FIELDS: &[&str] = &[
     "max_steps",
     "output",
     "record_trace",
+    "common_seeds",
 ];
 
 /// Takes the top-level field `key` out of the parsed object (`null` as absent), with a type error
@@ -581,6 +588,7 @@ impl Config {
             max_steps: field(m, "max_steps")?,
             output: required(field(m, "output")?, "output", "the output folder")?,
             record_trace: field(m, "record_trace")?.unwrap_or(true),
+            common_seeds: field(m, "common_seeds")?.unwrap_or(false),
         })
     }
 

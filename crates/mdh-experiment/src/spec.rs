@@ -68,6 +68,8 @@ pub struct Spec {
     pub seed: u64,
     /// Whether each run's record holds its per-step trace.
     pub record_trace: bool,
+    /// How a run's seed follows from the master seed (the config's `common_seeds`).
+    pub seeds: mdh_sim::SeedScheme,
     /// Number of hypotheses.
     pub hypotheses: usize,
     /// The prior over hypotheses.
@@ -106,6 +108,11 @@ impl Spec {
     /// Runs per sweep point.
     pub fn runs(&self) -> usize {
         self.config.runs
+    }
+
+    /// The seed of a (point, run) unit, by the config's seed scheme.
+    pub fn unit_seed(&self, unit: mdh_sim::Unit) -> u64 {
+        self.seeds.seed(self.seed, unit)
     }
 
     /// Every (point, run) unit, in order.
@@ -269,6 +276,11 @@ impl Config {
             planner: self.planner.clone(),
             seed: self.seed,
             record_trace: self.record_trace,
+            seeds: if self.common_seeds {
+                mdh_sim::SeedScheme::Common
+            } else {
+                mdh_sim::SeedScheme::PerPoint
+            },
             config: self,
             problem,
             hypotheses: n,
@@ -738,7 +750,7 @@ pub fn check_record(spec: &Spec, r: &RunRecord) -> Result<(), String> {
             p.label()
         ));
     }
-    let seed = mdh_sim::unit_seed(spec.seed, r.unit());
+    let seed = spec.unit_seed(r.unit());
     if r.seed != seed {
         return Err(format!(
             "seed = {} is not the unit's seed {seed} (from the config's seed)",

@@ -71,6 +71,14 @@ pub fn derived_config(
     config: &Config,
     opts: &TuneOptions,
 ) -> Result<(Config, Vec<(HypothesisRewardKind, TuneSettings)>), ExperimentError> {
+    if config.common_seeds {
+        return Err(ExperimentError::Usage(
+            "common_seeds = true: the tuner's fits treat the runs at different weights as \
+             independent, and common seeds pair them; remove the field (or set it to false) to \
+             tune, and keep it for validating the chosen weights"
+                .into(),
+        ));
+    }
     let mut kinds: Vec<(HypothesisRewardKind, f64)> = Vec::new();
     for e in &config.sweep {
         if e.reward == HypothesisRewardKind::None {

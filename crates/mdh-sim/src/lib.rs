@@ -6,8 +6,8 @@
 //!   [`Observer`]s at the start, after every step and at the end.
 //! * [`metrics`]: [`DecisionMetrics`], the observer that computes the MDH decision metrics
 //!   (decision, success in time and late, plan changes, planning time, recoveries).
-//! * [`runner`]: (sweep point, run) [`Unit`]s with seeds `derive_seed(master, [point, run])`,
-//!   [`Shard`]s, and [`execute`], a rayon pool of a chosen size that runs any function of a unit
+//! * [`runner`]: (sweep point, run) [`Unit`]s with seeds `derive_seed(master, [point, run])`
+//!   (or shared across the points, [`SeedScheme`]), [`Shard`]s, and [`execute`], a rayon pool of a chosen size that runs any function of a unit
 //!   and hands each result to [`RunObserver`]s.
 //!
 //! Design decision: the loop and the runner know no problem, no file layout, no JSON and no
@@ -20,7 +20,9 @@ pub mod runner;
 
 pub use episode::{BeliefUpdater, EpisodeEnd, EpisodeSetup, Observer, Step, simulate};
 pub use metrics::{DecisionMetrics, DecisionRecord, EpisodeMetrics, draw_true_hypothesis};
-pub use runner::{Collector, RunObserver, Shard, ShardParseError, Unit, execute, unit_seed};
+pub use runner::{
+    Collector, RunObserver, SeedScheme, Shard, ShardParseError, Unit, execute, unit_seed,
+};
 
 /// Errors of the loop and the runner.
 #[derive(Debug, thiserror::Error)]

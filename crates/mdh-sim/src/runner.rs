@@ -1,9 +1,12 @@
 //! The seeded Monte-Carlo runner: (sweep point, run) units, their seeds, shards, and parallel
 //! execution on a rayon pool with run-level observers, generic over what a unit runs.
 //!
-//! A unit's seed is `derive_seed(master, [point, run])`: it depends on nothing else, so results
-//! are identical whatever the thread count, the shard split or the order of completion. Resuming
-//! is the caller's part: it passes only the units that are not finished yet.
+//! A unit's seed is `derive_seed(master, [point, run])` ([`SeedScheme::PerPoint`], the default), or
+//! `derive_seed(master, [run])` when the sweep points share their runs' seeds
+//! ([`SeedScheme::Common`]: common random numbers, so two points are compared run by run). It
+//! depends on nothing else, so results are identical whatever the thread count, the shard split or
+//! the order of completion. Resuming is the caller's part: it passes only the units that are not
+//! finished yet.
 
 use crate::SimError;
 use mdh_core::derive_seed;
@@ -22,6 +25,29 @@ pub struct Unit {
 /// The seed of a unit: a pure function of the master seed, the point and the run.
 pub fn unit_seed(master: u64, unit: Unit) -> u64 {
     derive_seed(master, &[unit.point as u64, unit.run as u64])
+}
+
+/// How a unit's seed follows from the master seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SeedScheme {
+    /// Every (point, run) its own seed, [`unit_seed`]: the points' runs are independent.
+    #[default]
+    PerPoint,
+    /// Run `r` of every point has the same seed, `derive_seed(master, [r])`: the points are
+    /// compared on common random numbers (the same true hypothesis, initial state and random
+    /// streams per run), so a difference between two points can be estimated run by run, with a
+    /// smaller standard error where their runs are correlated.
+    Common,
+}
+
+impl SeedScheme {
+    /// The seed of `unit` under this scheme.
+    pub fn seed(self, master: u64, unit: Unit) -> u64 {
+        match self {
+            Self::PerPoint => unit_seed(master, unit),
+            Self::Common => derive_seed(master, &[unit.run as u64]),
+        }
+    }
 }
 
 /// Every unit of `points` sweep points with `runs` runs each, in (point, run) order.
@@ -214,6 +240,23 @@ mod tests {
             .collect();
         joined.sort();
         assert_eq!(joined, all);
+    }
+
+    #[test]
+    fn common_seeds_are_shared_across_points_only() {
+        let common = |point, run| SeedScheme::Common.seed(9, Unit { point, run });
+        assert_eq!(common(0, 3), common(5, 3));
+        assert_ne!(common(0, 3), common(0, 4));
+        assert_ne!(
+            common(0, 3),
+            SeedScheme::Common.seed(10, Unit { point: 0, run: 3 })
+        );
+        // Not any point's own seed either, and the default scheme is the per-point one.
+        for point in 0..8 {
+            assert_ne!(common(point, 3), unit_seed(9, Unit { point, run: 3 }));
+            let u = Unit { point, run: 3 };
+            assert_eq!(SeedScheme::default().seed(9, u), unit_seed(9, u));
+        }
     }
 
     #[test]

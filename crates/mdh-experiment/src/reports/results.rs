@@ -224,6 +224,135 @@ pub fn summarise(spec: &Spec, records: &[RunRecord]) -> Vec<SummaryRow> {
         .collect()
 }
 
+/// The difference between two sweep points of one reward kind whose runs share their seeds (the
+/// config's `common_seeds`): the later point minus the earlier, run by run, over the run indices
+/// both have. Common seeds give both points of a pair the same true hypothesis, initial state and
+/// random streams, so the paired standard errors are smaller than the unpaired ones wherever the
+/// two points' runs are correlated.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PairedRow {
+    /// The earlier point's label.
+    pub from: String,
+    /// The later point's label.
+    pub to: String,
+    /// The mean and SEM of the per-run difference of discounted base reward (`n`: the pairs).
+    pub base_reward: MeanSem,
+    /// The same for success in time, in percentage points (each run's difference is -100, 0 or
+    /// 100).
+    pub success_in_time_pp: MeanSem,
+    /// The same for the discounted return under each point's own objective
+    /// ([`discounted_return`]); `None` where a record cannot give its return.
+    pub discounted_return: Option<MeanSem>,
+    /// The correlation of the two points' base rewards over the pairs (NaN-free: 0 when either
+    /// is constant): how much the pairing gains.
+    pub base_correlation: f64,
+}
+
+/// The [`PairedRow`] of every two consecutive sweep points of the same reward kind (in sweep
+/// order) when the spec's runs share their seeds across points; empty otherwise. Runs pair by run
+/// index, and a pair counts only if both records carry the same seed.
+pub fn paired_differences(spec: &Spec, records: &[RunRecord]) -> Vec<PairedRow> {
+    if spec.seeds != mdh_sim::SeedScheme::Common {
+        return Vec::new();
+    }
+    let gamma = spec.problem.discount();
+    let by_run = |point: usize| -> std::collections::BTreeMap<usize, &RunRecord> {
+        records
+            .iter()
+            .filter(|r| r.point == point)
+            .map(|r| (r.run, r))
+            .collect()
+    };
+    let mut out = Vec::new();
+    for (i, a) in spec.points.iter().enumerate() {
+        let Some(b) = spec.points[i + 1..].iter().find(|q| q.reward == a.reward) else {
+            continue;
+        };
+        let (ra, rb) = (by_run(a.index), by_run(b.index));
+        let pairs: Vec<(&RunRecord, &RunRecord)> = ra
+            .iter()
+            .filter_map(|(run, x)| rb.get(run).filter(|y| y.seed == x.seed).map(|y| (*x, *y)))
+            .collect();
+        if pairs.is_empty() {
+            continue;
+        }
+        let base = |r: &RunRecord| r.metrics.discounted_base_reward;
+        let hit = |r: &RunRecord| 100.0 * f64::from(u8::from(r.metrics.success_in_time));
+        let diff = |f: &dyn Fn(&RunRecord) -> f64| -> Vec<f64> {
+            pairs.iter().map(|(x, y)| f(y) - f(x)).collect()
+        };
+        let (wa, wb) = (
+            a.hypothesis_reward(spec.rule).ok(),
+            b.hypothesis_reward(spec.rule).ok(),
+        );
+        let returns: Option<Vec<f64>> = pairs
+            .iter()
+            .map(|(x, y)| {
+                Some(
+                    discounted_return(wb.as_ref()?, y, gamma)?
+                        - discounted_return(wa.as_ref()?, x, gamma)?,
+                )
+            })
+            .collect();
+        let xs: Vec<f64> = pairs.iter().map(|(x, _)| base(x)).collect();
+        let ys: Vec<f64> = pairs.iter().map(|(_, y)| base(y)).collect();
+        out.push(PairedRow {
+            from: a.label(),
+            to: b.label(),
+            base_reward: MeanSem::of(&diff(&base)),
+            success_in_time_pp: MeanSem::of(&diff(&hit)),
+            discounted_return: returns.as_deref().map(MeanSem::of),
+            base_correlation: correlation(&xs, &ys),
+        });
+    }
+    out
+}
+
+/// The sample correlation of `xs` and `ys` (equal lengths); 0 when either has no spread.
+fn correlation(xs: &[f64], ys: &[f64]) -> f64 {
+    let n = xs.len() as f64;
+    let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (x, y) in xs.iter().zip(ys) {
+        sxy += (x - mx) * (y - my);
+        sxx += (x - mx).powi(2);
+        syy += (y - my).powi(2);
+    }
+    if sxx > 0.0 && syy > 0.0 {
+        sxy / (sxx * syy).sqrt()
+    } else {
+        0.0
+    }
+}
+
+/// The paired differences in Markdown: one line per [`PairedRow`].
+pub fn paired_table(rows: &[PairedRow]) -> String {
+    markdown_table(
+        &[
+            "from",
+            "to",
+            "pairs",
+            "base reward",
+            "success in time (pp)",
+            "return",
+            "base correlation",
+        ],
+        rows.iter().map(|r| {
+            vec![
+                r.from.clone(),
+                r.to.clone(),
+                r.base_reward.n.to_string(),
+                ms(&r.base_reward, 2),
+                ms(&r.success_in_time_pp, 1),
+                r.discounted_return
+                    .as_ref()
+                    .map_or_else(|| "-".to_string(), |m| ms(m, 2)),
+                format!("{:.2}", r.base_correlation),
+            ]
+        }),
+    )
+}
+
 /// `summary.csv`: one line per sweep point (written with the `csv` crate, so a label with a comma
 /// or a quote stays one field).
 pub fn to_csv(rows: &[SummaryRow]) -> Result<String, ExperimentError> {
@@ -412,9 +541,16 @@ pub fn markdown_table<R: AsRef<[String]>>(
     s
 }
 
-/// `summary.md`: the results table (mean (SEM)), and success in time by true hypothesis;
-/// `missing` runs of the config not in the folder are stated at the top.
-pub fn to_markdown(spec: &Spec, rows: &[SummaryRow], missing: usize) -> String {
+/// `summary.md`: the results table (mean (SEM)), success in time by true hypothesis, the actions
+/// taken, and the `paired` differences of a config with common seeds
+/// ([`paired_differences`]); `missing` runs of the config not in the folder are stated at the
+/// top.
+pub fn to_markdown(
+    spec: &Spec,
+    rows: &[SummaryRow],
+    paired: &[PairedRow],
+    missing: usize,
+) -> String {
     let mut s = format!(
         "# {}\n\nConfig hash `{}`; {} runs per point; decision at b_H >= {} by tau = {} steps. \
          Steps to decide: mean over the runs with a decision (their count in its own column).\n\n",
@@ -473,6 +609,13 @@ pub fn to_markdown(spec: &Spec, rows: &[SummaryRow], missing: usize) -> String {
             }
             s.push('\n');
         }
+    }
+    if !paired.is_empty() {
+        s.push_str(
+            "\nPaired differences on common seeds (`common_seeds`): the later sweep point of a \
+             reward kind minus the earlier one, run by run over the shared seeds, mean (SEM):\n\n",
+        );
+        s.push_str(&paired_table(paired));
     }
     s
 }
