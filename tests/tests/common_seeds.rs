@@ -131,3 +131,32 @@ fn the_field_is_off_by_default_keeps_the_hash_and_is_refused_by_tune() {
         .to_string();
     assert!(e.contains("common_seeds"), "{e}");
 }
+
+#[test]
+fn two_experiments_of_one_seed_pair_run_by_run_and_other_seeds_do_not() {
+    use mdh_experiment::reports::results::paired_between;
+    let (sa, a) = run(toy_config("unused", 10), "between-random", false);
+    let (sb, b) = run(toy_dpw_config("unused", 10), "between-dpw", false);
+    let rows = paired_between(("random", &sa, &a.records), ("dpw", &sb, &b.records));
+    // Every sweep point label of the toy config, each over all ten runs.
+    assert_eq!(rows.len(), sa.points.len());
+    for (row, p) in rows.iter().zip(&sa.points) {
+        assert_eq!(row.from, format!("random: {}", p.label()));
+        assert_eq!(row.to, format!("dpw: {}", p.label()));
+        assert_eq!(row.base_reward.n, 10);
+        let mean = |rs: &[mdh_experiment::RunRecord]| {
+            rs.iter()
+                .filter(|r| r.point == p.index)
+                .map(|r| r.metrics.discounted_base_reward)
+                .sum::<f64>()
+                / 10.0
+        };
+        let unpaired = mean(&b.records) - mean(&a.records);
+        assert!((row.base_reward.mean - unpaired).abs() < 1e-12);
+    }
+    // Another master seed: no run shares its seed, so nothing is paired.
+    let mut other = toy_dpw_config("unused", 10);
+    other["seed"] = json!(12);
+    let (so, o) = run(other, "between-other", false);
+    assert!(paired_between(("random", &sa, &a.records), ("other", &so, &o.records)).is_empty());
+}

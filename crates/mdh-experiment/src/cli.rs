@@ -123,7 +123,9 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Compare output folders: one table (compare.md, compare.csv) and two plots (success in
-    /// time, base reward), a row per (folder, sweep point) labelled by the folder's config name.
+    /// time, base reward), a row per (folder, sweep point) labelled by the folder's config name,
+    /// and each later folder's paired differences from the first where their runs share seeds
+    /// (same master seed and sweep order: a planner or filter against another, run by run).
     Compare {
         /// Two or more output folders.
         #[arg(required = true, num_args = 2..)]
@@ -385,6 +387,7 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
         }
         Command::Compare { folders, out } => {
             let mut experiments = Vec::new();
+            let mut loaded = Vec::new();
             for folder in &folders {
                 let (spec, records, notes) = folder::load_folder(folder, registry)?;
                 for note in notes {
@@ -399,11 +402,21 @@ pub fn run(cli: Cli, registry: &Registry) -> Result<(), ExperimentError> {
                     name = format!("{name} ({})", folder.display());
                 }
                 experiments.push(figures::Compared {
-                    name,
+                    name: name.clone(),
                     rows: results::summarise(&spec, &records),
                 });
+                loaded.push((name, spec, records));
             }
-            let files = figures::write_comparison(&experiments, &out)?;
+            // Every later folder against the first, run by run where their seeds agree.
+            let paired: Vec<results::PairedRow> = loaded
+                .iter()
+                .skip(1)
+                .flat_map(|(n, s, r)| {
+                    let (n0, s0, r0) = &loaded[0];
+                    results::paired_between((n0, s0, r0), (n, s, r))
+                })
+                .collect();
+            let files = figures::write_comparison(&experiments, &paired, &out)?;
             let md = std::fs::read_to_string(&files[0])
                 .map_err(|e| ExperimentError::io(&files[0], e))?;
             println!("{md}");

@@ -355,9 +355,12 @@ pub struct Compared {
 /// `compare.md`, `compare.csv`, `compare-success.svg` and `compare-base-reward.svg` in `out`: one
 /// table with a row per (experiment, sweep point), labelled by the experiment's name, and two
 /// grouped-bar panels (a group per sweep point label, a bar per experiment), for
-/// filter-against-filter or planner-against-baseline studies. Returns the paths written.
+/// filter-against-filter or planner-against-baseline studies; `paired` rows
+/// ([`crate::reports::results::paired_between`]) are added to `compare.md` as a table of their
+/// own. Returns the paths written.
 pub fn write_comparison(
     experiments: &[Compared],
+    paired: &[crate::reports::results::PairedRow],
     out: &std::path::Path,
 ) -> Result<Vec<std::path::PathBuf>, crate::error::ExperimentError> {
     std::fs::create_dir_all(out).map_err(|e| crate::error::ExperimentError::io(out, e))?;
@@ -370,7 +373,7 @@ pub fn write_comparison(
             })
         })
         .collect();
-    let md = format!(
+    let mut md = format!(
         "# Comparison of {}\n\n{}",
         experiments
             .iter()
@@ -379,6 +382,13 @@ pub fn write_comparison(
             .join(", "),
         crate::reports::results::table(&labelled)
     );
+    if !paired.is_empty() {
+        md.push_str(
+            "\nPaired on shared seeds: each later experiment minus the first, per sweep point, run \
+             by run over the runs with the same index and seed, mean (SEM):\n\n",
+        );
+        md.push_str(&crate::reports::results::paired_table(paired));
+    }
     // The groups: every sweep point label, in the order first met.
     let mut groups: Vec<String> = Vec::new();
     for r in experiments.iter().flat_map(|e| &e.rows) {

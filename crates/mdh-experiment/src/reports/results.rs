@@ -248,6 +248,67 @@ pub struct PairedRow {
     pub base_correlation: f64,
 }
 
+/// One side of a pair: a sweep point's records by run index, with what prices its return.
+struct Side<'a> {
+    label: String,
+    runs: std::collections::BTreeMap<usize, &'a RunRecord>,
+    reward: Option<HypothesisReward>,
+    gamma: f64,
+}
+
+impl<'a> Side<'a> {
+    /// Point `point` of `spec`, its records among `records`, labelled `label`.
+    fn of(spec: &Spec, point: usize, records: &'a [RunRecord], label: String) -> Self {
+        Self {
+            label,
+            runs: records
+                .iter()
+                .filter(|r| r.point == point)
+                .map(|r| (r.run, r))
+                .collect(),
+            reward: spec.points[point].hypothesis_reward(spec.rule).ok(),
+            gamma: spec.problem.discount(),
+        }
+    }
+}
+
+/// `b` minus `a` over the run indices both have with the same seed; `None` without such a pair.
+fn paired_row(a: &Side<'_>, b: &Side<'_>) -> Option<PairedRow> {
+    let pairs: Vec<(&RunRecord, &RunRecord)> = a
+        .runs
+        .iter()
+        .filter_map(|(run, x)| {
+            b.runs
+                .get(run)
+                .filter(|y| y.seed == x.seed)
+                .map(|y| (*x, *y))
+        })
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let base = |r: &RunRecord| r.metrics.discounted_base_reward;
+    let hit = |r: &RunRecord| 100.0 * f64::from(u8::from(r.metrics.success_in_time));
+    let diff = |f: &dyn Fn(&RunRecord) -> f64| -> Vec<f64> {
+        pairs.iter().map(|(x, y)| f(y) - f(x)).collect()
+    };
+    let ret = |s: &Side<'_>, r: &RunRecord| discounted_return(s.reward.as_ref()?, r, s.gamma);
+    let returns: Option<Vec<f64>> = pairs
+        .iter()
+        .map(|(x, y)| Some(ret(b, y)? - ret(a, x)?))
+        .collect();
+    let xs: Vec<f64> = pairs.iter().map(|(x, _)| base(x)).collect();
+    let ys: Vec<f64> = pairs.iter().map(|(_, y)| base(y)).collect();
+    Some(PairedRow {
+        from: a.label.clone(),
+        to: b.label.clone(),
+        base_reward: MeanSem::of(&diff(&base)),
+        success_in_time_pp: MeanSem::of(&diff(&hit)),
+        discounted_return: returns.as_deref().map(MeanSem::of),
+        base_correlation: correlation(&xs, &ys),
+    })
+}
+
 /// The [`PairedRow`] of every two consecutive sweep points of the same reward kind (in sweep
 /// order) when the spec's runs share their seeds across points; empty otherwise. Runs pair by run
 /// index, and a pair counts only if both records carry the same seed.
@@ -255,57 +316,38 @@ pub fn paired_differences(spec: &Spec, records: &[RunRecord]) -> Vec<PairedRow> 
     if spec.seeds != mdh_sim::SeedScheme::Common {
         return Vec::new();
     }
-    let gamma = spec.problem.discount();
-    let by_run = |point: usize| -> std::collections::BTreeMap<usize, &RunRecord> {
-        records
-            .iter()
-            .filter(|r| r.point == point)
-            .map(|r| (r.run, r))
-            .collect()
-    };
     let mut out = Vec::new();
     for (i, a) in spec.points.iter().enumerate() {
         let Some(b) = spec.points[i + 1..].iter().find(|q| q.reward == a.reward) else {
             continue;
         };
-        let (ra, rb) = (by_run(a.index), by_run(b.index));
-        let pairs: Vec<(&RunRecord, &RunRecord)> = ra
-            .iter()
-            .filter_map(|(run, x)| rb.get(run).filter(|y| y.seed == x.seed).map(|y| (*x, *y)))
-            .collect();
-        if pairs.is_empty() {
-            continue;
-        }
-        let base = |r: &RunRecord| r.metrics.discounted_base_reward;
-        let hit = |r: &RunRecord| 100.0 * f64::from(u8::from(r.metrics.success_in_time));
-        let diff = |f: &dyn Fn(&RunRecord) -> f64| -> Vec<f64> {
-            pairs.iter().map(|(x, y)| f(y) - f(x)).collect()
-        };
-        let (wa, wb) = (
-            a.hypothesis_reward(spec.rule).ok(),
-            b.hypothesis_reward(spec.rule).ok(),
-        );
-        let returns: Option<Vec<f64>> = pairs
-            .iter()
-            .map(|(x, y)| {
-                Some(
-                    discounted_return(wb.as_ref()?, y, gamma)?
-                        - discounted_return(wa.as_ref()?, x, gamma)?,
-                )
-            })
-            .collect();
-        let xs: Vec<f64> = pairs.iter().map(|(x, _)| base(x)).collect();
-        let ys: Vec<f64> = pairs.iter().map(|(_, y)| base(y)).collect();
-        out.push(PairedRow {
-            from: a.label(),
-            to: b.label(),
-            base_reward: MeanSem::of(&diff(&base)),
-            success_in_time_pp: MeanSem::of(&diff(&hit)),
-            discounted_return: returns.as_deref().map(MeanSem::of),
-            base_correlation: correlation(&xs, &ys),
-        });
+        let side = |p: &crate::spec::SweepPoint| Side::of(spec, p.index, records, p.label());
+        out.extend(paired_row(&side(a), &side(b)));
     }
     out
+}
+
+/// The [`PairedRow`]s of two experiments (`(name, spec, records)` each, as `mdh compare` loads
+/// folders): `b` minus `a` for every sweep point label both have, over the runs of the same index
+/// and the same seed. Two configs that differ in their planner or filter but not in their master
+/// seed, sweep order or seed scheme give their points the same seeds, so a planner is compared
+/// with another run by run; a label without a shared seed gives no row.
+pub fn paired_between(
+    a: (&str, &Spec, &[RunRecord]),
+    b: (&str, &Spec, &[RunRecord]),
+) -> Vec<PairedRow> {
+    let (na, sa, ra) = a;
+    let (nb, sb, rb) = b;
+    sa.points
+        .iter()
+        .filter_map(|p| {
+            let q = sb.points.iter().find(|q| q.label() == p.label())?;
+            paired_row(
+                &Side::of(sa, p.index, ra, format!("{na}: {}", p.label())),
+                &Side::of(sb, q.index, rb, format!("{nb}: {}", q.label())),
+            )
+        })
+        .collect()
 }
 
 /// The sample correlation of `xs` and `ys` (equal lengths); 0 when either has no spread.
