@@ -389,7 +389,8 @@ pub fn paired_table(rows: &[PairedRow]) -> String {
                 r.discounted_return
                     .as_ref()
                     .map_or_else(|| "-".to_string(), |m| ms(m, 2)),
-                format!("{:.2}", r.base_correlation),
+                // Rounded first, so that a correlation just below 0 prints as 0.00, not -0.00.
+                format!("{:.2}", (r.base_correlation * 100.0).round() / 100.0 + 0.0),
             ]
         }),
     )
