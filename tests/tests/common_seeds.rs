@@ -1,9 +1,10 @@
 //! `common_seeds`: run `r` of every sweep point gets the same seed, so two points are compared run
 //! by run. With a planner that ignores `w` (the random one) two weights of one kind then make the
 //! very same runs, and their paired differences are exactly zero; with a DPW planner, whose plans
-//! depend on `w`, the pairs are real differences and the paired SEM is below the unpaired one
-//! where the runs are correlated. A config without the field keeps its hash, and `mdh tune`
-//! refuses a config that pairs its runs.
+//! depend on `w`, the paired mean is the difference of the means and the paired SEM is the one
+//! the two points' SEMs and their correlation give. A config without the field keeps its hash,
+//! `mdh tune` refuses a config that pairs its runs, and two experiments of one master seed pair
+//! run by run while another master seed pairs nothing.
 
 use mdh_experiment::reports::results::{MeanSem, paired_differences};
 use mdh_experiment::schema::config_hash;

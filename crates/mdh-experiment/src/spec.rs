@@ -68,8 +68,6 @@ pub struct Spec {
     pub seed: u64,
     /// Whether each run's record holds its per-step trace.
     pub record_trace: bool,
-    /// How a run's seed follows from the master seed (the config's `common_seeds`).
-    pub seeds: mdh_sim::SeedScheme,
     /// Number of hypotheses.
     pub hypotheses: usize,
     /// The prior over hypotheses.
@@ -110,9 +108,18 @@ impl Spec {
         self.config.runs
     }
 
+    /// How a run's seed follows from the master seed (the config's `common_seeds`).
+    pub fn seed_scheme(&self) -> mdh_sim::SeedScheme {
+        if self.config.common_seeds {
+            mdh_sim::SeedScheme::Common
+        } else {
+            mdh_sim::SeedScheme::PerPoint
+        }
+    }
+
     /// The seed of a (point, run) unit, by the config's seed scheme.
     pub fn unit_seed(&self, unit: mdh_sim::Unit) -> u64 {
-        self.seeds.seed(self.seed, unit)
+        self.seed_scheme().seed(self.seed, unit)
     }
 
     /// Every (point, run) unit, in order.
@@ -276,11 +283,6 @@ impl Config {
             planner: self.planner.clone(),
             seed: self.seed,
             record_trace: self.record_trace,
-            seeds: if self.common_seeds {
-                mdh_sim::SeedScheme::Common
-            } else {
-                mdh_sim::SeedScheme::PerPoint
-            },
             config: self,
             problem,
             hypotheses: n,

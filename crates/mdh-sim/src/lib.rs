@@ -7,8 +7,9 @@
 //! * [`metrics`]: [`DecisionMetrics`], the observer that computes the MDH decision metrics
 //!   (decision, success in time and late, plan changes, planning time, recoveries).
 //! * [`runner`]: (sweep point, run) [`Unit`]s with seeds `derive_seed(master, [point, run])`
-//!   (or shared across the points, [`SeedScheme`]), [`Shard`]s, and [`execute`], a rayon pool of a chosen size that runs any function of a unit
-//!   and hands each result to [`RunObserver`]s.
+//!   (or shared across the points, [`SeedScheme`]), [`Shard`]s, and [`execute`], a rayon pool
+//!   of a chosen size that runs any function of a unit and hands each result to
+//!   [`RunObserver`]s.
 //!
 //! Design decision: the loop and the runner know no problem, no file layout, no JSON and no
 //! plots. What a run records or writes is an observer's job, supplied by the application layer

@@ -313,7 +313,7 @@ fn paired_row(a: &Side<'_>, b: &Side<'_>) -> Option<PairedRow> {
 /// order) when the spec's runs share their seeds across points; empty otherwise. Runs pair by run
 /// index, and a pair counts only if both records carry the same seed.
 pub fn paired_differences(spec: &Spec, records: &[RunRecord]) -> Vec<PairedRow> {
-    if spec.seeds != mdh_sim::SeedScheme::Common {
+    if spec.seed_scheme() != mdh_sim::SeedScheme::Common {
         return Vec::new();
     }
     let mut out = Vec::new();
