@@ -85,12 +85,35 @@ const fn band_of_km() -> [u8; LAST_BAND_KM + 1] {
 /// same row as a scan of the table: `h_km` clamped to `[0, 1000]` (`f64::max` maps NaN to 0),
 /// then truncated, which is `(h_km as usize).min(1000)` for every input but vectorises (the
 /// saturating cast to `usize` has no vector instruction and was 4 % of a GM-UKF update).
+/// Returns `(h0, rho0, row)`: the row's `h0` and `rho0`, and its index (for [`INV_SCALE`]).
 #[inline]
-fn density_band(h_km: f64) -> (f64, f64, f64) {
-    DENSITY_TABLE[usize::from(BAND_OF_KM[band_index(h_km)])]
+fn density_row(h_km: f64) -> (f64, f64, usize) {
+    let row = usize::from(BAND_OF_KM[band_index(h_km)]);
+    (DENSITY_TABLE[row].0, DENSITY_TABLE[row].1, row)
 }
 
-/// The index into [`BAND_OF_KM`] of altitude `h_km` (see [`density_band`]).
+/// Kilometres per metre: altitudes are converted by one multiplication instead of a division by
+/// 1000 (the two differ by at most one ulp, `1e-3` not being exact in binary).
+const KM_PER_M: f64 = 1e-3;
+
+/// `1 / H` of every row of [`DENSITY_TABLE`] (1/km): the density's exponent is one
+/// multiplication, not a division, per evaluation.
+static INV_SCALE: [f64; DENSITY_TABLE.len()] = inv_scale();
+
+const fn inv_scale() -> [f64; DENSITY_TABLE.len()] {
+    let mut out = [0.0; DENSITY_TABLE.len()];
+    let mut i = 0;
+    while i < DENSITY_TABLE.len() {
+        out[i] = 1.0 / DENSITY_TABLE[i].2;
+        i += 1;
+    }
+    out
+}
+
+/// `-3/2 J2 GM R^2`, the factor of J2's acceleration `f r (1 - 5 z^2 / r^2) / r^5`.
+const J2_FACTOR: f64 = -1.5 * J2 * GM * R_EARTH * R_EARTH;
+
+/// The index into [`BAND_OF_KM`] of altitude `h_km` (see [`density_row`]).
 #[inline(always)]
 fn band_index(h_km: f64) -> usize {
     h_km.max(0.0).min(LAST_BAND_KM as f64) as i32 as usize
@@ -98,9 +121,9 @@ fn band_index(h_km: f64) -> usize {
 
 /// Atmospheric density in kg/m^3 at altitude `h_m` metres (exponential model, [`DENSITY_TABLE`]).
 pub fn density(h_m: f64) -> f64 {
-    let h_km = h_m / 1000.0;
-    let (h0, rho0, scale) = density_band(h_km);
-    rho0 * (-(h_km - h0) / scale).exp()
+    let h_km = h_m * KM_PER_M;
+    let (h0, rho0, row) = density_row(h_km);
+    rho0 * ((h0 - h_km) * INV_SCALE[row]).exp()
 }
 
 /// [`density`] of every lane: the band look-ups lane by lane, the arithmetic and the exponential
@@ -112,15 +135,16 @@ fn density_lanes<const B: usize>(h_m: [f64; B]) -> [f64; B] {
     // plain loops (inlined into the caller's vector context); only the look-ups are scalar
     let (mut h_km, mut row) = ([0.0; B], [0u8; B]);
     for i in 0..B {
-        h_km[i] = h_m[i] / 1000.0;
+        h_km[i] = h_m[i] * KM_PER_M;
     }
     for i in 0..B {
         row[i] = BAND_OF_KM[band_index(h_km[i])];
     }
     let (mut arg, mut rho0) = ([0.0; B], [0.0; B]);
     for i in 0..B {
-        let (h0, rho, scale) = DENSITY_TABLE[usize::from(row[i])];
-        arg[i] = -(h_km[i] - h0) / scale;
+        let r = usize::from(row[i]);
+        let (h0, rho, _) = DENSITY_TABLE[r];
+        arg[i] = (h0 - h_km[i]) * INV_SCALE[r];
         rho0[i] = rho;
     }
     let mut e = exp::exp_lanes(arg);
@@ -155,10 +179,13 @@ pub fn acceleration(x: &OrbitState, b: f64, forces: ForceModel) -> Vector3<f64> 
     let r = Vector3::new(x[0], x[1], x[2]);
     let r2 = r.norm_squared();
     let rn = r2.sqrt();
-    let mut a = r * (-GM / (r2 * rn));
+    // one division: 1 / r^3, and 1 / r^2 = r / r^3 from it
+    let inv_r3 = 1.0 / (r2 * rn);
+    let inv_r2 = rn * inv_r3;
+    let mut a = r * (-GM * inv_r3);
     if forces.j2 {
-        let z2 = r[2] * r[2] / r2;
-        let f = -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2 * r2 * rn);
+        let z2 = r[2] * r[2] * inv_r2;
+        let f = J2_FACTOR * inv_r3 * inv_r2;
         a[0] += f * r[0] * (1.0 - 5.0 * z2);
         a[1] += f * r[1] * (1.0 - 5.0 * z2);
         a[2] += f * r[2] * (3.0 - 5.0 * z2);
@@ -230,6 +257,7 @@ fn acceleration_lanes<const B: usize>(
 ) -> [[f64; B]; 3] {
     let (r0, r1, r2v) = (&x[0], &x[1], &x[2]);
     let (mut r2, mut rn, mut g) = ([0.0; B], [0.0; B], [0.0; B]);
+    let (mut inv_r3, mut inv_r2) = ([0.0; B], [0.0; B]);
     for i in 0..B {
         r2[i] = r0[i] * r0[i] + r1[i] * r1[i] + r2v[i] * r2v[i];
     }
@@ -237,7 +265,9 @@ fn acceleration_lanes<const B: usize>(
         rn[i] = r2[i].sqrt();
     }
     for i in 0..B {
-        g[i] = -GM / (r2[i] * rn[i]);
+        inv_r3[i] = 1.0 / (r2[i] * rn[i]);
+        inv_r2[i] = rn[i] * inv_r3[i];
+        g[i] = -GM * inv_r3[i];
     }
     let mut a = [[0.0; B]; 3];
     for j in 0..3 {
@@ -248,10 +278,10 @@ fn acceleration_lanes<const B: usize>(
     if forces.j2 {
         let (mut z2, mut f) = ([0.0; B], [0.0; B]);
         for i in 0..B {
-            z2[i] = r2v[i] * r2v[i] / r2[i];
+            z2[i] = r2v[i] * r2v[i] * inv_r2[i];
         }
         for i in 0..B {
-            f[i] = -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2[i] * r2[i] * rn[i]);
+            f[i] = J2_FACTOR * inv_r3[i] * inv_r2[i];
         }
         for i in 0..B {
             a[0][i] += f[i] * r0[i] * (1.0 - 5.0 * z2[i]);
@@ -575,6 +605,54 @@ mod tests {
         }
     }
 
+    /// The acceleration with one division per evaluation stays within a few ulps of the
+    /// quotients it replaces (two-body, J2 and drag, from low LEO to beyond GEO), and so does the
+    /// density with its multiplications by `1e-3` and `1 / H` (within a few ulps of its exponent,
+    /// which `exp` scales by the exponent's size).
+    #[test]
+    fn reciprocals_agree_with_the_quotients() {
+        let quotients = |x: &OrbitState, b: f64| {
+            let r = Vector3::new(x[0], x[1], x[2]);
+            let r2 = r.norm_squared();
+            let rn = r2.sqrt();
+            let mut a = r * (-GM / (r2 * rn));
+            let z2 = r[2] * r[2] / r2;
+            let f = -1.5 * J2 * GM * R_EARTH * R_EARTH / (r2 * r2 * rn);
+            a[0] += f * r[0] * (1.0 - 5.0 * z2);
+            a[1] += f * r[1] * (1.0 - 5.0 * z2);
+            a[2] += f * r[2] * (3.0 - 5.0 * z2);
+            let v_rel = Vector3::new(x[3] + OMEGA_EARTH * r[1], x[4] - OMEGA_EARTH * r[0], x[5]);
+            let h_km = (rn - R_EARTH) / 1000.0;
+            let (h0, rho0, scale) = scanned_band(h_km);
+            let arg = -(h_km - h0) / scale;
+            let rho = rho0 * arg.exp();
+            a -= v_rel * (0.5 * b * rho * v_rel.norm());
+            (a, rho, arg)
+        };
+        let mut worst = (0.0f64, 0.0f64);
+        for i in 0..2_000 {
+            let alt = 150e3 + 40e6 * (i as f64 / 2_000.0).powi(2);
+            let x = circular_state(
+                alt,
+                0.1 + 0.0013 * i as f64,
+                0.37 * i as f64,
+                0.71 * i as f64,
+            );
+            let (a_ref, rho_ref, arg) = quotients(&x, 0.02);
+            let a = acceleration(&x, 0.02, ForceModel::default());
+            let rel = (a - a_ref).norm() / a_ref.norm();
+            let rho = density(Vector3::new(x[0], x[1], x[2]).norm() - R_EARTH);
+            let rel_rho = (rho - rho_ref).abs() / rho_ref;
+            assert!(rel < 4.0 * f64::EPSILON, "{alt}: acceleration off by {rel}");
+            // the exponent's few-ulp difference is amplified by |arg| in exp
+            let bound = 4.0 * (2.0 + arg.abs()) * f64::EPSILON;
+            assert!(rel_rho < bound, "{alt}: density off by {rel_rho}");
+            worst = (worst.0.max(rel), worst.1.max(rel_rho));
+        }
+        // not a vacuous comparison: the two forms do differ in the last bits somewhere
+        assert!(worst.0 > 0.0 && worst.1 > 0.0, "{worst:?}");
+    }
+
     #[test]
     fn band_look_up_is_the_table_scan() {
         let mut hs = vec![
@@ -594,7 +672,7 @@ mod tests {
         }
         hs.extend((0..=2_400_000).map(|i| i as f64 * 5e-4 - 100.0));
         for h in hs {
-            let (a, b) = (density_band(h), scanned_band(h));
+            let (a, b) = (DENSITY_TABLE[density_row(h).2], scanned_band(h));
             assert!(
                 a.0.to_bits() == b.0.to_bits()
                     && a.1.to_bits() == b.1.to_bits()
