@@ -357,7 +357,8 @@ pub struct Compared {
 /// grouped-bar panels (a group per sweep point label, a bar per experiment), for
 /// filter-against-filter or planner-against-baseline studies; `paired` rows
 /// ([`crate::reports::results::paired_between`]) are added to `compare.md` as a table of their
-/// own. Returns the paths written.
+/// own, and so is each later experiment's [`crate::reports::results::agreement`] with the first.
+/// Returns the paths written.
 pub fn write_comparison(
     experiments: &[Compared],
     paired: &[crate::reports::results::PairedRow],
@@ -388,6 +389,23 @@ pub fn write_comparison(
              by run over the runs with the same index and seed, mean (SEM):\n\n",
         );
         md.push_str(&crate::reports::results::paired_table(paired));
+    }
+    if let Some((first, later)) = experiments.split_first() {
+        let rows: Vec<_> = later
+            .iter()
+            .flat_map(|e| {
+                crate::reports::results::agreement((&first.name, &first.rows), (&e.name, &e.rows))
+            })
+            .collect();
+        if !rows.is_empty() {
+            md.push_str(
+                "\nAgreement: each later experiment's row minus the first's of the same label, in \
+                 combined standard errors, (later - first) / sqrt(SE_first^2 + SE_later^2) (success \
+                 rates with binomial SEs); |z| <= 2 on every metric is agreement within 2 combined \
+                 SEs:\n\n",
+            );
+            md.push_str(&crate::reports::results::agreement_table(&rows));
+        }
     }
     // The groups: every sweep point label, in the order first met.
     let mut groups: Vec<String> = Vec::new();

@@ -396,6 +396,108 @@ pub fn paired_table(rows: &[PairedRow]) -> String {
     )
 }
 
+/// The metrics of an [`Agreement`], in its order.
+pub const AGREEMENT_METRICS: [&str; 5] = [
+    "base reward",
+    "steps to decide",
+    "success in time",
+    "success late",
+    "plan changes",
+];
+
+/// How far one summary row lies from another of the same label, metric by metric
+/// ([`AGREEMENT_METRICS`]), in combined standard errors: `(to - from) / sqrt(SE_from^2 +
+/// SE_to^2)`, the success rates with their binomial standard errors. For runs that do not share
+/// seeds (or whose bits differ, as after a change of floating-point arithmetic) this is the test
+/// that two versions of an experiment agree: `|z| <= 2` on every metric.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Agreement {
+    /// The first experiment's row label.
+    pub from: String,
+    /// The later experiment's row label.
+    pub to: String,
+    /// The difference of each metric in combined SEs; `None` where it is undefined (no decision
+    /// on either side for steps to decide, or different values with no spread on both sides).
+    pub z: [Option<f64>; 5],
+}
+
+impl Agreement {
+    /// The largest `|z|` over the metrics that have one (0 when none has).
+    pub fn max_abs_z(&self) -> f64 {
+        self.z.iter().flatten().fold(0.0f64, |m, z| m.max(z.abs()))
+    }
+}
+
+/// `(b - a) / sqrt(SE_a^2 + SE_b^2)`: 0 when both are the same value with no spread, `None` when
+/// they differ with none.
+fn combined_z(a: &MeanSem, b: &MeanSem) -> Option<f64> {
+    let se = (a.sem * a.sem + b.sem * b.sem).sqrt();
+    if se > 0.0 {
+        Some((b.mean - a.mean) / se)
+    } else if a.mean == b.mean {
+        Some(0.0)
+    } else {
+        None
+    }
+}
+
+/// The [`Agreement`] of every row of `b` with the row of `a` of the same label (`(name, rows)`
+/// each, the names prefixed to the labels); a label only one side has gives no row.
+pub fn agreement(a: (&str, &[SummaryRow]), b: (&str, &[SummaryRow])) -> Vec<Agreement> {
+    let rate = |pct: f64, n: usize| MeanSem {
+        mean: pct,
+        sem: binomial_se(pct, n),
+        n,
+    };
+    a.1.iter()
+        .filter_map(|ra| {
+            let rb = b.1.iter().find(|r| r.label == ra.label)?;
+            let steps = if ra.runs_with_decision > 0 && rb.runs_with_decision > 0 {
+                combined_z(&ra.steps_to_decide, &rb.steps_to_decide)
+            } else if ra.runs_with_decision == rb.runs_with_decision {
+                Some(0.0)
+            } else {
+                None
+            };
+            Some(Agreement {
+                from: format!("{}: {}", a.0, ra.label),
+                to: format!("{}: {}", b.0, rb.label),
+                z: [
+                    combined_z(&ra.base_reward, &rb.base_reward),
+                    steps,
+                    combined_z(
+                        &rate(ra.success_in_time_pct, ra.runs),
+                        &rate(rb.success_in_time_pct, rb.runs),
+                    ),
+                    combined_z(
+                        &rate(ra.success_late_pct, ra.runs),
+                        &rate(rb.success_late_pct, rb.runs),
+                    ),
+                    combined_z(&ra.plan_changes, &rb.plan_changes),
+                ],
+            })
+        })
+        .collect()
+}
+
+/// The [`Agreement`]s in Markdown: one line per row, each metric's difference in combined SEs
+/// (`n/a` where undefined) and the largest defined `|z|`.
+pub fn agreement_table(rows: &[Agreement]) -> String {
+    let z = |z: Option<f64>| z.map_or_else(|| "n/a".to_string(), |z| format!("{:+.2}", z + 0.0));
+    let mut header = vec!["from", "to"];
+    header.extend(AGREEMENT_METRICS);
+    header.push("largest |z|");
+    markdown_table(
+        &header,
+        rows.iter().map(|r| {
+            let mut cells = vec![r.from.clone(), r.to.clone()];
+            cells.extend(r.z.iter().map(|&v| z(v)));
+            cells.push(format!("{:.2}", r.max_abs_z()));
+            cells
+        }),
+    )
+}
+
 /// `summary.csv`: one line per sweep point (written with the `csv` crate, so a label with a comma
 /// or a quote stays one field).
 pub fn to_csv(rows: &[SummaryRow]) -> Result<String, ExperimentError> {
@@ -909,6 +1011,56 @@ fn sample_row() -> SummaryRow {
         run_seconds: 1.0,
         success_in_time_by_truth: vec![],
         actions_per_run: Default::default(),
+    }
+}
+
+#[cfg(test)]
+mod agreement_tests {
+    use super::*;
+
+    #[test]
+    fn agreement_is_the_difference_in_combined_standard_errors() {
+        let a = sample_row();
+        // the same row agrees exactly
+        let same = agreement(
+            ("a", std::slice::from_ref(&a)),
+            ("b", std::slice::from_ref(&a)),
+        );
+        assert_eq!(same.len(), 1);
+        assert_eq!(same[0].z, [Some(0.0); 5]);
+        assert_eq!(same[0].max_abs_z(), 0.0);
+        // shifts of known size on every metric
+        let mut b = a.clone();
+        b.base_reward.mean += 2.0 * (2.0f64 * 0.84 * 0.84).sqrt();
+        b.steps_to_decide.mean -= 2.0f64.sqrt(); // SEs 1 and 1: -1 combined SE
+        b.success_in_time_pct = 60.0; // SEs 7.07 and 6.93
+        b.plan_changes.mean = 1.0; // no spread on either side
+        let r = &agreement(("a", &[a.clone()]), ("b", &[b.clone()]))[0];
+        assert_eq!((r.from.as_str(), r.to.as_str()), ("a: none", "b: none"));
+        assert!((r.z[0].unwrap() - 2.0).abs() < 1e-12);
+        assert!((r.z[1].unwrap() + 1.0).abs() < 1e-12);
+        let se = (binomial_se(50.0, 50).powi(2) + binomial_se(60.0, 50).powi(2)).sqrt();
+        assert!((r.z[2].unwrap() - 10.0 / se).abs() < 1e-12);
+        assert_eq!(r.z[3], Some(0.0));
+        assert_eq!(r.z[4], None);
+        assert!((r.max_abs_z() - 2.0).abs() < 1e-12);
+        let table = agreement_table(std::slice::from_ref(r));
+        assert!(
+            table.contains("| a: none | b: none | +2.00 | -1.00 |"),
+            "{table}"
+        );
+        assert!(table.ends_with("| n/a | 2.00 |\n"), "{table}");
+        // no decision on one side: steps to decide undefined, the rest still compared
+        b.plan_changes.mean = 0.0;
+        b.runs_with_decision = 0;
+        let r = &agreement(("a", &[a.clone()]), ("b", &[b]))[0];
+        assert_eq!(r.z[1], None);
+        assert_eq!(r.z[4], Some(0.0));
+        assert!((r.max_abs_z() - 2.0).abs() < 1e-12);
+        // a label only one side has gives no row
+        let mut c = a.clone();
+        c.label = "other".into();
+        assert!(agreement(("a", &[a]), ("c", &[c])).is_empty());
     }
 }
 
