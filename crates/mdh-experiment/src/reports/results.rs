@@ -1035,7 +1035,10 @@ mod agreement_tests {
         b.steps_to_decide.mean -= 2.0f64.sqrt(); // SEs 1 and 1: -1 combined SE
         b.success_in_time_pct = 60.0; // SEs 7.07 and 6.93
         b.plan_changes.mean = 1.0; // no spread on either side
-        let r = &agreement(("a", &[a.clone()]), ("b", &[b.clone()]))[0];
+        let r = &agreement(
+            ("a", std::slice::from_ref(&a)),
+            ("b", std::slice::from_ref(&b)),
+        )[0];
         assert_eq!((r.from.as_str(), r.to.as_str()), ("a: none", "b: none"));
         assert!((r.z[0].unwrap() - 2.0).abs() < 1e-12);
         assert!((r.z[1].unwrap() + 1.0).abs() < 1e-12);
@@ -1053,7 +1056,7 @@ mod agreement_tests {
         // no decision on one side: steps to decide undefined, the rest still compared
         b.plan_changes.mean = 0.0;
         b.runs_with_decision = 0;
-        let r = &agreement(("a", &[a.clone()]), ("b", &[b]))[0];
+        let r = &agreement(("a", std::slice::from_ref(&a)), ("b", &[b]))[0];
         assert_eq!(r.z[1], None);
         assert_eq!(r.z[4], Some(0.0));
         assert!((r.max_abs_z() - 2.0).abs() < 1e-12);
