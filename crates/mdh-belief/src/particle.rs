@@ -17,7 +17,8 @@
 //!    filtering only; bit for bit the per-particle values).
 //! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
 //!    `w'_j = w_j exp(ll_j - max_k ll_k)`, then normalised; the prior weights are kept (multiplied
-//!    into) when no resampling happened. (Should that sum be subnormal, because the particles that
+//!    into) when no resampling happened. The exponentials of an update are taken together in
+//!    vector lanes ([`mdh_core::exp`], `f64::exp`'s bits on x86-64 glibc with FMA). (Should that sum be subnormal, because the particles that
 //!    explain `o` best have tiny prior weights, the weighting is redone on `ln w_j + ll_j`.)
 //! 4. **Marginal likelihood**: `ln p(o | b, a) = ln sum_j w_j p(o | s_j, a, s'_j)` with the
 //!    normalised prior weights (the standard SIR estimate), which is the logsumexp of step 3.
@@ -38,6 +39,7 @@
 //! `ln p(o | s, a, s')` only) through [`Filter`]: `init`, `predict` (propagate every particle,
 //! weights kept) and `step` (the update above without the reward).
 
+use mdh_core::simd::Vectorizer;
 use mdh_core::{ActionOf, Error, ObservationModel, ObservationOf, Recovery, Result, StateOf};
 use mdh_core::{Filter, FilterStep, ParticleModel, ReduceBelief, Update, Updater};
 use nalgebra::{SMatrix, SVector};
@@ -714,32 +716,24 @@ where
 }
 
 /// The unnormalised weights `w_j = prior_j * e_j` (`prior` `None`: a resampled prior, every
-/// `prior_j` taken as 1) with `e_j = shifted_exp(ll_j)`, and their sum in particle order.
-/// Generic over `shifted_exp` so that the caller's choice of it is made once per update, not
-/// once per particle.
+/// `prior_j` taken as 1) from `e`, which holds the `e_j`, and their sum in particle order.
 #[inline(always)]
-fn weigh(ll: &[f64], prior: Option<&[f64]>, shifted_exp: impl Fn(f64) -> f64) -> (Vec<f64>, f64) {
+fn weigh(mut e: Vec<f64>, prior: Option<&[f64]>) -> (Vec<f64>, f64) {
     let mut sum = 0.0;
-    let weights = match prior {
-        None => ll
-            .iter()
-            .map(|&l| {
-                let w = shifted_exp(l);
+    match prior {
+        None => {
+            for &w in &e {
                 sum += w;
-                w
-            })
-            .collect(),
-        Some(prior) => ll
-            .iter()
-            .zip(prior)
-            .map(|(&l, &w0)| {
-                let w = w0 * shifted_exp(l);
-                sum += w;
-                w
-            })
-            .collect(),
-    };
-    (weights, sum)
+            }
+        }
+        Some(prior) => {
+            for (w, &w0) in e.iter_mut().zip(prior) {
+                *w = w0 * *w;
+                sum += *w;
+            }
+        }
+    }
+    (e, sum)
 }
 
 /// Phase 1 of an SIR update: fills `ancestors` with the index of the prior particle each new
@@ -886,11 +880,16 @@ impl<S> Propagated<S> {
         // almost never gives, and stops at the first term that is not 0.)
         let uninformative = max_ll == 0.0 && ll.iter().all(|&l| l == 0.0);
         let prior = (!resample).then_some(&b.weights[..]);
-        let (mut weights, mut sum) = if uninformative {
-            weigh(&ll, prior, |_| 1.0)
+        let e = if uninformative {
+            vec![1.0; n]
         } else {
-            weigh(&ll, prior, |l| (l - max_ll).exp())
+            // exp(ll_j - max ll) for the whole update in vector lanes (mdh_core::exp: f64::exp's
+            // bits on x86-64 glibc with FMA, the same rule on every machine)
+            let mut e: Vec<f64> = ll.iter().map(|&l| l - max_ll).collect();
+            mdh_core::exp::exp_in_place(Vectorizer::from_env()?, &mut e);
+            e
         };
+        let (mut weights, mut sum) = weigh(e, prior);
         if resample {
             sum *= inv_n;
         }
@@ -903,7 +902,7 @@ impl<S> Propagated<S> {
             weights.clear();
             let mut s = 0.0;
             for j in 0..n {
-                let w = (lw(j) - max_lw).exp();
+                let w = mdh_core::exp::exp(lw(j) - max_lw);
                 s += w;
                 weights.push(w);
             }

@@ -29,6 +29,7 @@
 
 mod bmdp;
 mod error;
+pub mod exp;
 mod filter;
 mod hypothesis_belief;
 mod mdp;

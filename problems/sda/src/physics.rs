@@ -9,9 +9,8 @@
 //! * Drag `a = -1/2 B rho(h) |v_rel| v_rel` with `v_rel = v - omega_E x r` (co-rotating atmosphere),
 //!   `B = Cd A / m` in m^2/kg, and Vallado's exponential density table.
 
+use mdh_core::exp;
 use nalgebra::{SVector, Vector3};
-
-mod exp;
 
 /// Earth's gravitational parameter `GM` in m^3/s^2.
 pub const GM: f64 = 3.986_004_415e14;

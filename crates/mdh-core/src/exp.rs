@@ -3,15 +3,19 @@
 //! as glibc's x86-64 FMA build (`__exp_fma`, the one its `exp` selects on a CPU with FMA) runs it:
 //! the same constants, the same table, the same fused multiply-adds in the same order. On such a
 //! machine [`exp_lanes`] gives the bits `f64::exp` gives (tested), for a whole batch of lanes in
-//! vector registers instead of one library call per lane, which is what the batched orbit
-//! propagation needs (the density's `exp` was a quarter of a GM-UKF update's instructions, a
-//! scalar call in the middle of vectorised code). Elsewhere it is within an ulp of `f64::exp`.
+//! vector registers instead of one library call per lane: what the hot loops need where an
+//! exponential sits among vectorised arithmetic (SDA's atmospheric density inside the batched
+//! orbit propagation, a particle filter's weights `exp(ll - max ll)`). Elsewhere it is within an
+//! ulp of `f64::exp`, and the same on every machine and at every vector level (a fused
+//! multiply-add is exact whether the CPU or the library computes it).
 //!
 //! With `x = k ln2 / 128 + r`, `|r| <= ln2 / 256`: `exp(x) = 2^(k / 128) exp(r)`, where
 //! `2^(j / 128) = H_j (1 + T_j)` comes from the table (`j = k mod 128`; `H_j` stored with the
 //! exponent bits of `j` subtracted, so that adding `k << 45` gives `2^(k / 128)`'s scale) and
 //! `exp(r) - 1` from a degree-5 polynomial. Arguments outside `[2^-54, 512)` in magnitude (and
 //! NaN) take `f64::exp` itself, so special values, overflow and underflow are the library's.
+
+use crate::simd::Vectorizer;
 
 /// `128 / ln 2`.
 const INV_LN2_N: f64 = f64::from_bits(0x4067_1547_652b_82fe);
@@ -144,14 +148,36 @@ pub fn exp_lanes<const B: usize>(x: [f64; B]) -> [f64; B] {
     y
 }
 
+/// `e^x` for one argument: the rule of [`exp_lanes`] for one lane (the fast rule in its range,
+/// `f64::exp` outside it). Called outside a [`Vectorizer::run`] on a build without FMA, its fused
+/// multiply-adds are library calls: correct, but slow.
+#[inline(always)]
+pub fn exp(x: f64) -> f64 {
+    if in_range(x) { core(x) } else { x.exp() }
+}
+
+/// `e^x` of every element of `xs`, in place, at `simd`'s vector level: [`exp_lanes`] over chunks
+/// of 8, [`exp`] for the rest; every element gets the bits [`exp`] gives it.
+pub fn exp_in_place(simd: Vectorizer, xs: &mut [f64]) {
+    simd.run(
+        #[inline(always)]
+        move || {
+            let mut chunks = xs.chunks_exact_mut(8);
+            for c in &mut chunks {
+                let mut x = [0.0; 8];
+                x.copy_from_slice(c);
+                c.copy_from_slice(&exp_lanes(x));
+            }
+            for v in chunks.into_remainder() {
+                *v = exp(*v);
+            }
+        },
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// `e^x` for one argument: the fast rule in its range, `f64::exp` outside it.
-    fn exp(x: f64) -> f64 {
-        if in_range(x) { core(x) } else { x.exp() }
-    }
 
     /// The table is what its documentation says: `H_j` within an ulp of `2^(j / 128)`, `T_j`
     /// far below an ulp of 1, and `exp` of `j ln2 / 128` near `2^(j / 128)`.
@@ -169,8 +195,8 @@ mod tests {
         }
     }
 
-    /// Arguments over the fast range and its edges, the density's range densely, and special
-    /// values.
+    /// Arguments over the fast range and its edges, `[-4, 0]` densely (a density's exponents, the
+    /// bulk of the shifted log-likelihoods of particle weights), and special values.
     fn arguments() -> Vec<f64> {
         let mut xs = vec![
             0.0,
@@ -186,7 +212,7 @@ mod tests {
                 xs.extend([v, v.next_up(), v.next_down()]);
             }
         }
-        // the density's arguments -(h - h0) / H lie in about [-3, 0]
+        // dense where most arguments of the callers lie
         xs.extend((0..=400_000).map(|i| -4.0 + i as f64 * 1e-5));
         // log-spaced over the whole fast range, both signs
         let mut v = 2f64.powi(-54);
@@ -225,8 +251,30 @@ mod tests {
         }
     }
 
+    /// `exp_in_place` is [`exp`] element by element, whatever the length (full chunks and a
+    /// remainder) and at every vector level this CPU has.
+    #[test]
+    fn in_place_is_the_scalar_rule_at_every_level() {
+        let xs = arguments();
+        for simd in Vectorizer::available() {
+            for len in [0, 1, 7, 8, 9, 250, xs.len()] {
+                let mut y = xs[..len].to_vec();
+                exp_in_place(simd, &mut y);
+                for (y, &x) in y.iter().zip(&xs[..len]) {
+                    let s = exp(x);
+                    assert!(
+                        y.to_bits() == s.to_bits() || (y.is_nan() && s.is_nan()),
+                        "{} {x}",
+                        simd.name()
+                    );
+                }
+            }
+        }
+    }
+
     /// On x86-64 glibc with FMA, whose `exp` runs this very rule, every bit is the library's:
-    /// the property that keeps the orbit propagation's results unchanged.
+    /// the property that keeps the orbit propagation's and the particle weights' results
+    /// unchanged there.
     #[cfg(all(target_arch = "x86_64", target_os = "linux", target_env = "gnu"))]
     #[test]
     fn bit_identical_to_glibc_with_fma() {
