@@ -728,7 +728,7 @@ fn weigh(mut e: Vec<f64>, prior: Option<&[f64]>) -> (Vec<f64>, f64) {
         }
         Some(prior) => {
             for (w, &w0) in e.iter_mut().zip(prior) {
-                *w = w0 * *w;
+                *w *= w0;
                 sum += *w;
             }
         }
