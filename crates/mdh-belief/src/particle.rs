@@ -18,8 +18,9 @@
 //! 3. **Weight** with the likelihood in log space, max-subtracted before exponentiation:
 //!    `w'_j = w_j exp(ll_j - max_k ll_k)`, then normalised; the prior weights are kept (multiplied
 //!    into) when no resampling happened. The exponentials of an update are taken together in
-//!    vector lanes ([`mdh_core::exp`], `f64::exp`'s bits on x86-64 glibc with FMA). (Should that sum be subnormal, because the particles that
-//!    explain `o` best have tiny prior weights, the weighting is redone on `ln w_j + ll_j`.)
+//!    vector lanes ([`mdh_core::exp`], `f64::exp`'s bits on x86-64 glibc with FMA). (Should that
+//!    sum be subnormal, because the particles that explain `o` best have tiny prior weights, the
+//!    weighting is redone on `ln w_j + ll_j`.)
 //! 4. **Marginal likelihood**: `ln p(o | b, a) = ln sum_j w_j p(o | s_j, a, s'_j)` with the
 //!    normalised prior weights (the standard SIR estimate), which is the logsumexp of step 3.
 //!

@@ -84,11 +84,10 @@ const fn band_of_km() -> [u8; LAST_BAND_KM + 1] {
 /// same row as a scan of the table: `h_km` clamped to `[0, 1000]` (`f64::max` maps NaN to 0),
 /// then truncated, which is `(h_km as usize).min(1000)` for every input but vectorises (the
 /// saturating cast to `usize` has no vector instruction and was 4 % of a GM-UKF update).
-/// Returns `(h0, rho0, row)`: the row's `h0` and `rho0`, and its index (for [`INV_SCALE`]).
-#[inline]
-fn density_row(h_km: f64) -> (f64, f64, usize) {
-    let row = usize::from(BAND_OF_KM[band_index(h_km)]);
-    (DENSITY_TABLE[row].0, DENSITY_TABLE[row].1, row)
+/// Returns the row's index (into [`DENSITY_TABLE`] and [`INV_SCALE`]).
+#[inline(always)]
+fn density_row(h_km: f64) -> usize {
+    usize::from(BAND_OF_KM[band_index(h_km)])
 }
 
 /// Kilometres per metre: altitudes are converted by one multiplication instead of a division by
@@ -121,7 +120,8 @@ fn band_index(h_km: f64) -> usize {
 /// Atmospheric density in kg/m^3 at altitude `h_m` metres (exponential model, [`DENSITY_TABLE`]).
 pub fn density(h_m: f64) -> f64 {
     let h_km = h_m * KM_PER_M;
-    let (h0, rho0, row) = density_row(h_km);
+    let row = density_row(h_km);
+    let (h0, rho0, _) = DENSITY_TABLE[row];
     rho0 * ((h0 - h_km) * INV_SCALE[row]).exp()
 }
 
@@ -671,7 +671,7 @@ mod tests {
         }
         hs.extend((0..=2_400_000).map(|i| i as f64 * 5e-4 - 100.0));
         for h in hs {
-            let (a, b) = (DENSITY_TABLE[density_row(h).2], scanned_band(h));
+            let (a, b) = (DENSITY_TABLE[density_row(h)], scanned_band(h));
             assert!(
                 a.0.to_bits() == b.0.to_bits()
                     && a.1.to_bits() == b.1.to_bits()

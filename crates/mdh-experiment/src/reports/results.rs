@@ -444,11 +444,6 @@ fn combined_z(a: &MeanSem, b: &MeanSem) -> Option<f64> {
 /// The [`Agreement`] of every row of `b` with the row of `a` of the same label (`(name, rows)`
 /// each, the names prefixed to the labels); a label only one side has gives no row.
 pub fn agreement(a: (&str, &[SummaryRow]), b: (&str, &[SummaryRow])) -> Vec<Agreement> {
-    let rate = |pct: f64, n: usize| MeanSem {
-        mean: pct,
-        sem: binomial_se(pct, n),
-        n,
-    };
     a.1.iter()
         .filter_map(|ra| {
             let rb = b.1.iter().find(|r| r.label == ra.label)?;
@@ -465,10 +460,7 @@ pub fn agreement(a: (&str, &[SummaryRow]), b: (&str, &[SummaryRow])) -> Vec<Agre
                 z: [
                     combined_z(&ra.base_reward, &rb.base_reward),
                     steps,
-                    combined_z(
-                        &rate(ra.success_in_time_pct, ra.runs),
-                        &rate(rb.success_in_time_pct, rb.runs),
-                    ),
+                    combined_z(&success_in_time(ra), &success_in_time(rb)),
                     combined_z(
                         &rate(ra.success_late_pct, ra.runs),
                         &rate(rb.success_late_pct, rb.runs),
@@ -1123,10 +1115,15 @@ mod compare_tests {
 /// A row's success in time (%) with its binomial standard error `100 sqrt(p (1 - p) / n)`, for
 /// plots and comparisons.
 pub fn success_in_time(r: &SummaryRow) -> MeanSem {
+    rate(r.success_in_time_pct, r.runs)
+}
+
+/// A rate of `pct` % over `n` runs with its binomial standard error ([`binomial_se`]).
+pub fn rate(pct: f64, n: usize) -> MeanSem {
     MeanSem {
-        mean: r.success_in_time_pct,
-        sem: binomial_se(r.success_in_time_pct, r.runs),
-        n: r.runs,
+        mean: pct,
+        sem: binomial_se(pct, n),
+        n,
     }
 }
 
